@@ -131,7 +131,7 @@ def motion_bake(
     """Play a dance VMD on a model and write joint positions as .npz.
 
     Arrays: dcm_positions (F,60,3) and dcm_names (60,) for the DanceCamera3D skeleton, positions
-    (F,B,3) and bone_names (B,) for every model bone, right-handed MMD units; fps ().
+    (F,B,3) and bone_names (B,) for every model bone, right-handed MMD units; fps (), units ('mmd').
     """
     from choreocam.cli.playback import write_baked_motion
 
@@ -223,6 +223,59 @@ def genre_predict_cmd(
     from choreocam.cli.genre import predict
 
     typer.echo(predict(song, checkpoint))
+
+
+_VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."
+
+
+@app.command("render")
+def render_cmd(
+    motion: Annotated[Path, typer.Option("--motion", help="Dance VMD, or joint motion .npz (drawn as capsules).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The .mp4 to write.")],
+    model: Annotated[
+        Path | None, typer.Option("--model", help="PMX/PMD model (default: the built-in mannequin).")
+    ] = None,
+    camera: Annotated[Path | None, typer.Option("--camera", help="Camera VMD (default: the overview only).")] = None,
+    music: Annotated[Path | None, typer.Option("--music", help="Song muxed in as AAC.")] = None,
+    music_offset: Annotated[
+        float, typer.Option("--music-offset", help="Motion frame at which the song starts (WAVEFILE: 160).")
+    ] = 0.0,
+    view: Annotated[str | None, typer.Option("--view", help=_VIEW_HELP)] = None,
+    size: Annotated[str, typer.Option("--size", help="One view's size, WIDTHxHEIGHT.")] = "640x360",
+    start: Annotated[float, typer.Option("--start", help="First second of the motion to show.")] = 0.0,
+    duration: Annotated[float | None, typer.Option("--duration", help="Seconds to show (default: all).")] = None,
+    style: Annotated[str, typer.Option("--style", help="mesh (the model) or skeleton (capsules on joints).")] = "mesh",
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Render a preview video of a dance through its camera, with the music: H.264 MP4 at the motion's fps."""
+    from choreocam.cli.render import render
+
+    typer.echo(render(motion, output, model=model, camera=camera, music=music, music_offset=music_offset, view=view,
+                      size=size, start=start, duration=duration, style=style, show_progress=not quiet))
+
+
+@app.command("storyboard")
+def storyboard_cmd(
+    motion: Annotated[Path, typer.Option("--motion", help="Dance VMD, or joint motion .npz.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The .png to write.")],
+    camera: Annotated[
+        Path | None, typer.Option("--camera", help="Camera VMD: one tile per shot (without: every 5 s).")
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", help="PMX/PMD model (default: the built-in mannequin).")
+    ] = None,
+    view: Annotated[str | None, typer.Option("--view", help=_VIEW_HELP)] = None,
+    size: Annotated[str, typer.Option("--size", help="One tile's size, WIDTHxHEIGHT.")] = "320x180",
+    start: Annotated[float, typer.Option("--start", help="First second of the motion to show.")] = 0.0,
+    duration: Annotated[float | None, typer.Option("--duration", help="Seconds to show (default: all).")] = None,
+    style: Annotated[str, typer.Option("--style", help="mesh or skeleton.")] = "mesh",
+    columns: Annotated[int, typer.Option("--columns", help="Tiles per row.")] = 4,
+) -> None:
+    """A PNG contact sheet with the middle frame of every shot (between camera cuts), timestamped."""
+    from choreocam.cli.render import storyboard
+
+    typer.echo(storyboard(motion, output, model=model, camera=camera, view=view, size=size, start=start,
+                          duration=duration, style=style, columns=columns))
 
 
 def _one_line(message: str) -> str:

@@ -52,7 +52,7 @@ def write_baked_motion(motion: Path, output: Path, *, model: Path | None, fps: f
     dcm = dcm_joint_positions(baked)
     _save_npz(output, {
         "dcm_positions": dcm, "dcm_names": np.array(DCM_JOINTS), "positions": baked.positions,
-        "bone_names": np.array(baked.bone_names), "fps": np.float64(baked.fps),
+        "bone_names": np.array(baked.bone_names), "fps": np.float64(baked.fps), "units": np.array("mmd"),
     })
     note = ""
     if baked.unmatched_bones:

@@ -8,7 +8,7 @@ Parents index this same list (-1: the joint's real parent, 腰, is not one of th
 
 from __future__ import annotations
 
-__all__ = ["DCM_JOINTS", "DCM_PARENTS", "DCM_JOINT_GROUPS", "dcm_index"]
+__all__ = ["DCM_JOINTS", "DCM_PARENTS", "DCM_JOINT_GROUPS", "SMPL_JOINTS", "SMPL_PARENTS", "dcm_index"]
 
 
 def _side(s: str) -> list[str]:
@@ -58,3 +58,15 @@ def dcm_index(name: str) -> int:
         return DCM_JOINTS.index(name)
     except ValueError:
         raise KeyError(f"{name!r} is not one of the 60 DCM joints") from None
+
+
+#: The 24 SMPL joints in SMPL's order (spec dance.md §2.1), y-up, facing +z, left side at +x.
+SMPL_JOINTS: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle",
+    "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar", "right_collar", "head",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
+    "left_hand", "right_hand",
+)
+
+#: SMPL kinematic tree: parent of each of :data:`SMPL_JOINTS` (-1 for the pelvis).
+SMPL_PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21)

@@ -1,0 +1,1 @@
+"""Procedural demo content: songs (:mod:`choreocam.synth.music`) and dances on their beats (:mod:`.dance`)."""
