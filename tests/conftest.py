@@ -24,3 +24,15 @@ def sample_file(*parts: str) -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(scope="session")
+def gl() -> None:
+    """An offscreen OpenGL context must be possible: skip without one locally, fail in CI (which installs Mesa)."""
+    from choreocam.render.gl import gl_available
+
+    ok, why = gl_available()
+    if not ok:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must be able to render: {why}")
+        pytest.skip(f"no OpenGL here: {why}")
