@@ -15,7 +15,7 @@ def test_render_command(tmp_path, capsys):
     music = song(tmp_path / "s.wav", seconds=2.0)
     out = tmp_path / "p.mp4"
     code = main(["render", "--motion", str(dance), "--camera", str(cam), "--music", str(music), "--music-offset",
-                 "6", "--size", "160x90", "--view", "both", "--quiet", "-o", str(out)])
+                 "6", "--size", "160x90", "--view", "both", "--msaa", "0", "--quiet", "-o", str(out)])
     assert code == 0
     msg = capsys.readouterr().out
     assert "31 frames" in msg and "320x90" in msg and "music from s.wav" in msg
@@ -38,6 +38,7 @@ def test_storyboard_command(tmp_path, capsys):
     (["--view", "shot"], "needs a camera"),
     (["--music-offset", "5"], "--music-offset needs --music"),
     (["--start", "99"], "past the end of the motion"),
+    (["--msaa", "3"], "--msaa must be 0, 2, 4, 8 or 16"),
 ])
 def test_render_errors_are_one_line(tmp_path, capsys, args, message):
     dance = dance_vmd(tmp_path / "d.vmd", frames=30)

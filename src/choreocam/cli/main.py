@@ -245,13 +245,15 @@ def render_cmd(
     start: Annotated[float, typer.Option("--start", help="First second of the motion to show.")] = 0.0,
     duration: Annotated[float | None, typer.Option("--duration", help="Seconds to show (default: all).")] = None,
     style: Annotated[str, typer.Option("--style", help="mesh (the model) or skeleton (capsules on joints).")] = "mesh",
+    msaa: Annotated[int, typer.Option("--msaa", help="Anti-aliasing samples (0: off, about twice as fast).")] = 4,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Render a preview video of a dance through its camera, with the music: H.264 MP4 at the motion's fps."""
     from choreocam.cli.render import render
 
     typer.echo(render(motion, output, model=model, camera=camera, music=music, music_offset=music_offset, view=view,
-                      size=size, start=start, duration=duration, style=style, show_progress=not quiet))
+                      size=size, start=start, duration=duration, style=style, samples=msaa,
+                      show_progress=not quiet))
 
 
 @app.command("storyboard")

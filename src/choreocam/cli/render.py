@@ -46,11 +46,15 @@ def _music(music: Path | None, offset_frames: float, fps: float):  # noqa: ANN20
     return AudioTrack(Path(music), offset=offset_frames / fps)
 
 
-def _options(size: str, view: str | None, start: float, duration: float | None, style: str):  # noqa: ANN202
+def _options(size: str, view: str | None, start: float, duration: float | None, style: str,  # noqa: ANN202
+             samples: int = 4):
     from choreocam.render.preview import RenderOptions, parse_size
 
+    if samples not in (0, 1, 2, 4, 8, 16):
+        raise UsageError(f"--msaa must be 0, 2, 4, 8 or 16 samples, got {samples}")
     width, height = parse_size(size)
-    return RenderOptions(width=width, height=height, view=view, start=start, duration=duration, style=style)
+    return RenderOptions(width=width, height=height, view=view, start=start, duration=duration, style=style,
+                         samples=samples)
 
 
 def render(
@@ -66,12 +70,13 @@ def render(
     start: float = 0.0,
     duration: float | None = None,
     style: str = "mesh",
+    samples: int = 4,
     show_progress: bool = True,
 ) -> str:
     """Render a preview MP4; returns the summary line."""
     from choreocam.render.preview import load_camera, load_dancer, render_preview
 
-    options = _options(size, view, start, duration, style)
+    options = _options(size, view, start, duration, style, samples)
     if output.suffix.lower() != ".mp4":
         raise UsageError(f"{output}: the output must be an .mp4 file")
     inputs = tuple(p for p in (motion, model, camera, music) if p is not None)
