@@ -7,7 +7,7 @@ import numpy as np
 from choreocam.geometry.camera import CameraPose, project_points
 from choreocam.render.assets import MMD_LIGHT
 
-SHADOW_TINT = np.array([0.62, 0.62, 0.72])
+SHADOW_TINT = np.array([0.70, 0.70, 0.80])  # the shader's shadow tint (render/gl.py)
 
 
 def base_colour(material) -> np.ndarray:  # noqa: ANN001 - a formats Material

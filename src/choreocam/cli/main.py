@@ -26,7 +26,7 @@ app = typer.Typer(
 )
 vmd_app = typer.Typer(help="VMD motion/camera files: dump to JSON and build back.", no_args_is_help=True)
 app.add_typer(vmd_app, name="vmd")
-camera_app = typer.Typer(help="Camera VMDs: play them per frame.", no_args_is_help=True)
+camera_app = typer.Typer(help="Camera VMDs: generate them for a dance, play them per frame.", no_args_is_help=True)
 app.add_typer(camera_app, name="camera")
 motion_app = typer.Typer(help="Motion VMDs: play them on a model (forward kinematics, IK).", no_args_is_help=True)
 app.add_typer(motion_app, name="motion")
@@ -223,6 +223,74 @@ def genre_predict_cmd(
     from choreocam.cli.genre import predict
 
     typer.echo(predict(song, checkpoint))
+
+
+@app.command("film")
+def film_cmd(
+    song: Annotated[Path, typer.Argument(help="The song: wav, flac, ogg, mp3 (m4a/aac with ffmpeg).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the outputs.")],
+    dance: Annotated[
+        Path | None, typer.Option("--dance", help="Dance VMD (default: a procedural dance on the song's beats).")
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", help="PMX/PMD model (default: the built-in mannequin).")
+    ] = None,
+    music_offset: Annotated[
+        float, typer.Option("--music-offset", help="Motion frame at which the song starts (WAVEFILE: 160).")
+    ] = 0,
+    camera: Annotated[str, typer.Option("--camera", help="Camera director: classic.")] = "classic",
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the dance and the camera.")] = 0,
+    size: Annotated[str, typer.Option("--size", help="Preview panel size (two panels side by side).")] = "640x360",
+    render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
+) -> None:
+    """Film a dance to a song: camera.vmd, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png, report.json."""
+    from choreocam.cli.film import film
+
+    typer.echo(film(song, output, dance=dance, model=model, music_offset=music_offset, camera=camera, seed=seed,
+                    size=size, render=render, force=force, show_progress=not quiet))
+
+
+@app.command("demo")
+def demo_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the outputs.")],
+    seconds: Annotated[float, typer.Option("--seconds", help="Length of the generated song.")] = 30.0,
+    style: Annotated[str, typer.Option("--style", help="Song style (pop, edm, hiphop, house, ballad, rock, ...).")]
+    = "pop",
+    bpm: Annotated[float | None, typer.Option("--bpm", help="Tempo (default: drawn from the style).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the song, the dance and the camera.")] = 0,
+    size: Annotated[str, typer.Option("--size", help="Preview panel size.")] = "640x360",
+    render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
+) -> None:
+    """No input at all: generate a song (song.wav), a dance to it and its camera, then film it (see `film`)."""
+    from choreocam.cli.film import demo
+
+    typer.echo(demo(output, seconds=seconds, style=style, bpm=bpm, seed=seed, size=size, render=render, force=force,
+                    show_progress=not quiet))
+
+
+@camera_app.command("generate")
+def camera_generate_cmd(
+    music: Annotated[Path, typer.Option("--music", help="The song.")],
+    motion: Annotated[Path, typer.Option("--motion", help="The dance VMD.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The camera .vmd to write.")],
+    model: Annotated[
+        Path | None, typer.Option("--model", help="PMX/PMD model the dance plays on (default: the mannequin).")
+    ] = None,
+    director: Annotated[str, typer.Option("--director", help="Camera director: classic.")] = "classic",
+    music_offset: Annotated[
+        float, typer.Option("--music-offset", help="Motion frame at which the song starts.")
+    ] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the director.")] = 0,
+) -> None:
+    """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing)."""
+    from choreocam.cli.film import camera_generate
+
+    typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
+                               seed=seed))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."

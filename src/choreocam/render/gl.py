@@ -6,7 +6,7 @@ driver, :func:`create_context` raises :class:`~choreocam.core.errors.MissingDepe
 what to install. Skinning (linear blend, four weights) runs in the vertex shader from a float
 texture of skinning matrices, so a frame costs one small upload per drawn dancer. Shading is
 toon-like: the base colour (material colour × texture) is lit fully on the side facing the light
-and by a cool shadow tint on the other, with a narrow soft terminator, plus a faint rim light.
+and by a cool shadow tint on the other, with a soft terminator, plus a faint rim light.
 """
 
 from __future__ import annotations
@@ -63,8 +63,8 @@ uniform vec3 u_eye;
 vec3 shade(vec3 base, vec3 n, vec3 world) {
     n = normalize(n);
     if (!gl_FrontFacing) n = -n;
-    float lit = smoothstep(-0.05, 0.10, dot(n, u_to_light));
-    vec3 col = base * mix(vec3(0.62, 0.62, 0.72), vec3(1.0), lit);
+    float lit = smoothstep(-0.25, 0.30, dot(n, u_to_light));
+    vec3 col = base * mix(vec3(0.70, 0.70, 0.80), vec3(1.0), lit);
     vec3 v = normalize(u_eye - world);
     float rim = pow(1.0 - clamp(dot(n, v), 0.0, 1.0), 4.0);
     return min(col + 0.12 * rim, vec3(1.0));

@@ -1,0 +1,133 @@
+"""``choreocam film``, ``choreocam demo`` and ``choreocam camera generate``: song → dance → camera → files.
+
+Plain functions that return the text to print; the wiring lives in :mod:`choreocam.cli.main`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from choreocam.core.errors import UsageError
+
+__all__ = ["camera_generate", "demo", "film", "stage_progress"]
+
+DIRECTORS = ("classic",)
+_STAGE_TEXT = {"song": "generating the song", "model": "loading the model", "music": "analysing the music",
+               "dance": "making the dance", "playback": "playing the dance", "director": "directing the camera",
+               "export": "writing camera, dance and model", "preview": "rendering preview.mp4",
+               "storyboard": "drawing storyboard.png"}
+
+
+@contextmanager
+def stage_progress(*, enabled: bool = True) -> Iterator[Callable[[str, int, int], None]]:
+    """Rich progress on stderr: one line per stage (a bar for stages that report steps)."""
+    if not enabled:
+        yield lambda stage, done, total: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description:<34}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=Console(stderr=True)) as bar:
+        tasks: dict[str, int] = {}
+        current: list[str] = []
+
+        def update(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                if current:  # the previous stage is over
+                    prev = tasks[current[-1]]
+                    t = bar.tasks[prev].total
+                    bar.update(prev, total=t or 1, completed=t or 1)
+                tasks[stage] = bar.add_task(_STAGE_TEXT.get(stage, stage), total=None)
+                current.append(stage)
+            if total:
+                bar.update(tasks[stage], total=total, completed=done)
+
+        yield update
+        if current:
+            last = tasks[current[-1]]
+            t = bar.tasks[last].total
+            bar.update(last, total=t or 1, completed=t or 1)
+
+
+def _director(name: str) -> None:
+    if name not in DIRECTORS:
+        raise UsageError(f"--camera/--director must be one of {', '.join(DIRECTORS)}, got {name!r} "
+                         "(the learned camera model comes with issue 9)")
+
+
+def _summary(result) -> str:  # noqa: ANN001 - FilmResult
+    cam = result.report["camera"]
+    missing = cam.get("dancer_missing_rate")
+    lines = [f"{cam['n_shots']} shots ({cam['shots_per_minute']:.1f} per minute), dancer missing in "
+             f"{100 * (missing or 0):.1f} % of frames; stage seconds: "
+             + ", ".join(f"{k} {v:.1f}" for k, v in result.report["timings_seconds"].items())]
+    width = max(len(n) for n in result.files)
+    lines += [f"wrote {name:<{width}}  {path}" for name, path in result.files.items()]
+    return "\n".join(lines)
+
+
+def _options(*, music_offset: float, seed: int, size: str, render: bool, force: bool):  # noqa: ANN202
+    from choreocam.pipelines.film import FilmOptions
+    from choreocam.render.preview import parse_size
+
+    if music_offset != int(music_offset):
+        raise UsageError(f"--music-offset must be a whole number of frames, got {music_offset!r}")
+    width, height = parse_size(size)
+    return FilmOptions(music_offset=int(music_offset), seed=seed, render=render, width=width, height=height,
+                       force=force)
+
+
+def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, music_offset: float, camera: str,
+         seed: int, size: str, render: bool, force: bool, show_progress: bool = True) -> str:
+    from choreocam.pipelines.film import film as run
+
+    _director(camera)
+    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force)
+    with stage_progress(enabled=show_progress) as update:
+        result = run(song, out_dir, dance=dance, model=model, options=options, progress=update)
+    return _summary(result)
+
+
+def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: int, size: str, render: bool,
+         force: bool, show_progress: bool = True) -> str:
+    from choreocam.pipelines.film import demo as run
+
+    options = _options(music_offset=0, seed=seed, size=size, render=render, force=force)
+    with stage_progress(enabled=show_progress) as update:
+        result = run(out_dir, seconds=seconds, style=style, bpm=bpm, options=options, progress=update)
+    song = result.report["generated_song"]
+    return f"a {song['duration_s']:.0f}-s {song['style']} song at {song['bpm']:g} BPM in {song.get('key', '?')}\n" \
+           + _summary(result)
+
+
+def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
+                    music_offset: float, seed: int) -> str:
+    from choreocam.convert.mannequin import build_mannequin
+    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
+    from choreocam.core.paths import ensure_distinct
+    from choreocam.director import DirectorConfig, shot_statistics
+    from choreocam.formats.model import read_model
+    from choreocam.formats.vmd import read_vmd, write_vmd
+    from choreocam.pipelines.film import FPS, analyse_song, direct_song
+
+    _director(director)
+    if output.suffix.lower() != ".vmd":
+        raise UsageError(f"{output}: the camera must be written as a .vmd file")
+    if music_offset != int(music_offset):
+        raise UsageError(f"--music-offset must be a whole number of frames, got {music_offset!r}")
+    ensure_distinct(output, music, motion, *([model] if model is not None else []))
+    vmd = read_vmd(motion)
+    if len(vmd.bones) == 0:
+        raise UsageError(f"{motion}: not a dance motion (it has no bone keys)")
+    mmd_model = read_model(model) if model is not None else build_mannequin()
+    song = analyse_song(music, offset=int(music_offset), n_frames=int(vmd.bones["frame"].max()) + 1)
+    joints = dcm_joint_positions(bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames), warn=False)
+    camera = direct_song(joints, song, config=DirectorConfig(seed=seed))
+    write_vmd(camera.motion, output)
+    stats = shot_statistics(camera, joints=joints, fps=FPS)
+    return (f"wrote {output}: {len(camera.motion.cameras)} camera keys, {stats['n_shots']} shots "
+            f"({stats['shots_per_minute']:.1f} per minute) over {song.n_frames / FPS:.1f} s; dancer missing in "
+            f"{100 * stats['dancer_missing_rate']:.1f} % of frames")

@@ -1,0 +1,413 @@
+"""From a song to a filmed dance: beats → dance → playback → the classical director → files, preview, storyboard.
+
+:func:`film` is the work behind ``choreocam film`` (and ``demo``); :func:`direct_song` is the camera
+part alone (``choreocam camera generate``). Timeline: motion frame ``f`` is VMD frame ``f`` (30 fps);
+the song starts at motion frame ``music_offset`` (WAVEFILE's music starts at 160), so its beats are
+moved there before the director cuts on them. Without a dance, the procedural dance of
+:mod:`choreocam.synth.dance` is generated on the song's beats and phrases (its sections are the
+song's phrases, their energy the mean onset energy), covering the song from frame 0 to its end.
+
+Outputs in the folder: ``camera.vmd`` (the director's camera), ``dance.vmd`` (the dance used: the
+input's bytes, or the procedural dance), ``dance.bvh`` (the dance on the model's skeleton, metres),
+``model.pmx`` (only when the built-in mannequin danced), ``preview.mp4`` (shot and overview side by
+side, with the song), ``storyboard.png`` and ``report.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from choreocam.core.errors import ConfigError, UsageError
+from choreocam.core.paths import PathLike, atomic_write_text, require_file
+
+__all__ = [
+    "FILM_OUTPUTS",
+    "FilmOptions",
+    "FilmResult",
+    "SongAnalysis",
+    "analyse_song",
+    "direct_song",
+    "film",
+    "phrase_sections",
+]
+
+FPS = 30.0
+#: Every file :func:`film` may write, in the order it writes them.
+FILM_OUTPUTS = ("dance.vmd", "dance.bvh", "model.pmx", "camera.vmd", "preview.mp4", "storyboard.png", "report.json")
+#: BVH length unit: metres (1 MMD unit = 8 cm).
+BVH_SCALE = 0.08
+#: (stage, done, total): called as a stage progresses (total 0 for a stage without steps).
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class FilmOptions:
+    """What :func:`film` makes.
+
+    Attributes:
+        music_offset: motion frame at which the song starts (integer frames, may be 0).
+        seed: seed of the procedural dance and of the director.
+        director: the director's style knobs (:class:`choreocam.director.DirectorConfig`), ``None`` = defaults
+            with ``seed``.
+        render: write ``preview.mp4`` (and ``storyboard.png``).
+        width, height: one preview panel (the video is twice as wide: shot and overview).
+        force: overwrite existing outputs.
+    """
+
+    music_offset: int = 0
+    seed: int = 0
+    director: Any = None
+    render: bool = True
+    width: int = 640
+    height: int = 360
+    force: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.music_offset, bool) or int(self.music_offset) != self.music_offset:
+            raise ConfigError(f"music offset must be a whole number of frames, got {self.music_offset!r}")
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
+            raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class SongAnalysis:
+    """A song on the motion timeline: its samples, beats (moved by the offset), energy and phrases."""
+
+    path: Path
+    y: np.ndarray
+    sr: float
+    duration: float
+    offset: int
+    n_frames: int
+    beats: Any  # BeatInfo on the motion timeline
+    energy: np.ndarray
+    phrase_frames: np.ndarray
+
+
+def _shift(curve: np.ndarray, offset: int, n: int) -> np.ndarray:
+    out = np.zeros(n, np.float32)
+    src = np.arange(n) - offset
+    ok = (src >= 0) & (src < len(curve))
+    out[ok] = np.asarray(curve)[src[ok]]
+    return out
+
+
+def analyse_song(song: PathLike, *, offset: int = 0, n_frames: int | None = None) -> SongAnalysis:
+    """Load a song and put its beats, energy and phrases on the motion timeline.
+
+    Args:
+        song: an audio file.
+        offset: motion frame at which the song starts.
+        n_frames: length of the motion timeline; default: until the song ends.
+
+    Raises:
+        FormatError, UsageError: unreadable or missing audio.
+        ConfigError: a song without beats, or a timeline that misses the song.
+    """
+    from choreocam.audio.beats import beats as track_beats
+    from choreocam.audio.features import feature_rate
+    from choreocam.audio.features import n_frames as frames_of
+    from choreocam.audio.io import load_audio
+    from choreocam.audio.structure import music_structure, offset_beats
+
+    path = require_file(song, what="song")
+    y, sr = load_audio(path, sr=feature_rate(FPS), min_duration=1.0 / FPS)  # the beat tracker's own rate
+    duration = len(y) / sr
+    info = track_beats(y, sr=sr, fps=FPS)
+    if info.beat_frames.size < 2:
+        raise ConfigError(f"{path}: no beat found in the song (is it silent?)")
+    structure = music_structure(info, y, sr=sr)
+    n = frames_of(duration, FPS) + int(offset) if n_frames is None else int(n_frames)
+    if n < 1:
+        raise ConfigError(f"{path}: the song starts at frame {offset}, after the motion's end")
+    moved = offset_beats(info, int(offset), n_frames=n)
+    if moved.beat_frames.size < 2:
+        raise ConfigError(f"{path}: with the music offset {offset}, no beat of the song falls inside the motion "
+                          f"(frames 0..{n - 1})")
+    phrases = np.asarray(structure.phrase_frames, np.int64) + int(offset)
+    phrases = np.unique(np.concatenate([[0], phrases[(phrases >= 0) & (phrases < n)]]))
+    return SongAnalysis(path=path, y=y, sr=float(sr), duration=duration, offset=int(offset), n_frames=n,
+                        beats=moved, energy=_shift(structure.energy, int(offset), n), phrase_frames=phrases)
+
+
+def phrase_sections(song: SongAnalysis) -> list[tuple[float, float, float]]:
+    """(start s, end s, energy 0..1) per phrase, from 0 to the timeline's last frame: the dance's sections."""
+    n = song.n_frames
+    bounds = [*song.phrase_frames.tolist(), n]
+    means = np.array([float(song.energy[a:b].mean()) if b > a else 0.0 for a, b in zip(bounds[:-1], bounds[1:],
+                                                                                        strict=True)])
+    lo, hi = float(means.min()), float(means.max())
+    energy = (means - lo) / (hi - lo) if hi - lo > 1e-6 else np.full_like(means, 0.5)
+    end = (n - 1) / FPS  # the motion's last frame (the dance's last key)
+    out = [(a / FPS, min(b / FPS, end), float(e)) for a, b, e in zip(bounds[:-1], bounds[1:], energy, strict=True)]
+    return [sec for sec in out if sec[1] > sec[0]]
+
+
+def _director_config(options: FilmOptions) -> Any:
+    from choreocam.director import DirectorConfig
+
+    if options.director is None:
+        return DirectorConfig(seed=int(options.seed))
+    if not isinstance(options.director, DirectorConfig):
+        raise ConfigError(f"director must be a DirectorConfig, got {type(options.director).__name__}")
+    return options.director
+
+
+def direct_song(joints: np.ndarray, song: SongAnalysis, *, config: Any = None) -> Any:
+    """The classical director's camera (a :class:`~choreocam.director.DirectedCamera`) on ``song``'s timeline.
+
+    Raises:
+        ConfigError: the joints and the song's timeline differ in length.
+    """
+    from choreocam.director import DirectorConfig, direct_camera
+
+    if joints.shape[0] != song.n_frames:
+        raise ConfigError(f"the dance has {joints.shape[0]} frames but the song's timeline {song.n_frames}")
+    return direct_camera(joints, beats=song.beats, fps=FPS, config=config or DirectorConfig(),
+                         energy=np.clip(song.energy, 0.0, 1.0), phrases=song.phrase_frames)
+
+
+@dataclass
+class FilmResult:
+    """What :func:`film` wrote (``files``: name → path) and its report (the content of report.json)."""
+
+    out_dir: Path
+    files: dict[str, Path] = field(default_factory=dict)
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+class _Stages:
+    def __init__(self, progress: Progress | None) -> None:
+        self.progress = progress
+        self.seconds: dict[str, float] = {}
+        self._name = ""
+        self._t0 = 0.0
+
+    def start(self, name: str) -> None:
+        self._name, self._t0 = name, time.perf_counter()
+        if self.progress is not None:
+            self.progress(name, 0, 0)
+
+    def step(self, done: int, total: int) -> None:
+        if self.progress is not None:
+            self.progress(self._name, done, total)
+
+    def stop(self) -> None:
+        self.seconds[self._name] = round(time.perf_counter() - self._t0, 3)
+
+
+def _check_outputs(out_dir: Path, names: list[str], force: bool, inputs: list[Path]) -> None:
+    existing = [n for n in names if (out_dir / n).exists()]
+    if existing and not force:
+        raise UsageError(f"{out_dir}: {', '.join(existing)} already exist; use --force to overwrite them")
+    resolved = {p.resolve() for p in inputs}
+    for n in names:
+        if (out_dir / n).resolve() in resolved:
+            raise UsageError(f"{out_dir / n}: output would overwrite the input file; choose another output folder")
+
+
+def film(
+    song: PathLike,
+    out_dir: PathLike,
+    *,
+    dance: PathLike | None = None,
+    model: PathLike | None = None,
+    options: FilmOptions = FilmOptions(),
+    progress: Progress | None = None,
+    extra_report: dict[str, Any] | None = None,
+) -> FilmResult:
+    """Film a dance to a song: write the camera, the dance, the preview, the storyboard and a report.
+
+    Args:
+        song: the music.
+        out_dir: the folder to write into (created if needed).
+        dance: a motion VMD; default: the procedural dance on the song's beats.
+        model: the model (PMD/PMX); default: the built-in mannequin (also written as model.pmx).
+        options: offset, seed, director style, preview size, ``force``.
+        progress: per-stage progress callback.
+        extra_report: more entries for report.json (e.g. how a generated song was made).
+
+    Raises:
+        UsageError: outputs exist (without ``force``) or would overwrite an input.
+        ChoreocamError: unreadable inputs, bad options; no output is left half-written.
+    """
+    from choreocam.convert.bvh_export import baked_to_bvh
+    from choreocam.convert.mannequin import build_mannequin
+    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
+    from choreocam.director import shot_statistics
+    from choreocam.formats.bvh import write_bvh
+    from choreocam.formats.model import read_model
+    from choreocam.formats.pmx import write_pmx
+    from choreocam.formats.vmd import read_vmd, write_vmd
+
+    out = Path(out_dir)
+    song_path = require_file(song, what="song")
+    inputs = [song_path] + [require_file(p, what=w) for p, w in ((dance, "dance"), (model, "model")) if p is not None]
+    names = [n for n in FILM_OUTPUTS if n != "model.pmx" or model is None]
+    if not options.render:
+        names = [n for n in names if n not in ("preview.mp4", "storyboard.png")]
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: not a folder")
+    _check_outputs(out, names, options.force, inputs)
+    out.mkdir(parents=True, exist_ok=True)
+    stages = _Stages(progress)
+    files: dict[str, Path] = {}
+
+    stages.start("model")
+    mmd_model = read_model(model) if model is not None else build_mannequin()
+    stages.stop()
+
+    stages.start("music")
+    if dance is not None:
+        vmd = read_vmd(dance)
+        if vmd.is_camera_file() or len(vmd.bones) == 0:
+            raise ConfigError(f"{dance}: not a dance motion (it has no bone keys)")
+        last = int(vmd.bones["frame"].max())
+        analysis = analyse_song(song_path, offset=options.music_offset, n_frames=last + 1)
+        stages.stop()
+        dance_source = {"dance": str(dance)}
+        baked = None
+    else:
+        analysis = analyse_song(song_path, offset=options.music_offset)
+        stages.stop()
+        stages.start("dance")
+        from choreocam.synth.dance import generate_dance
+
+        beat_times = analysis.beats.beat_frames / FPS
+        generated = generate_dance(beat_times=beat_times, downbeat_times=analysis.beats.downbeat_frames / FPS,
+                                   sections=phrase_sections(analysis), duration_s=(analysis.n_frames - 1) / FPS,
+                                   seed=int(options.seed), model_name=mmd_model.name)
+        vmd = generated.motion
+        stages.stop()
+        dance_source = {"dance": "procedural", "moves": len(generated.moves)}
+
+    stages.start("playback")
+    baked = bake_motion(mmd_model, vmd, fps=FPS, n_frames=analysis.n_frames)
+    joints = dcm_joint_positions(baked, warn=False)
+    stages.stop()
+
+    stages.start("director")
+    camera = direct_song(joints, analysis, config=_director_config(options))
+    stages.stop()
+
+    stages.start("export")
+    files["camera.vmd"] = out / "camera.vmd"
+    write_vmd(camera.motion, files["camera.vmd"])
+    files["dance.vmd"] = out / "dance.vmd"
+    if dance is not None:
+        tmp = out / ".dance.vmd.part"
+        shutil.copyfile(dance, tmp)
+        tmp.replace(files["dance.vmd"])
+    else:
+        write_vmd(vmd, files["dance.vmd"])
+    files["dance.bvh"] = out / "dance.bvh"
+    write_bvh(baked_to_bvh(baked.world, mmd_model, fps=FPS, scale=BVH_SCALE), files["dance.bvh"], precision=5)
+    if model is None:
+        files["model.pmx"] = out / "model.pmx"
+        write_pmx(mmd_model, files["model.pmx"])
+    stages.stop()
+
+    if options.render:
+        from choreocam.render.assets import MeshAsset
+        from choreocam.render.preview import Dancer, RenderOptions, load_camera, render_preview, render_storyboard
+        from choreocam.render.video import AudioTrack
+
+        shot = load_camera(files["camera.vmd"], fps=FPS)
+        asset = MeshAsset.from_model(mmd_model, texture_dir=Path(model).parent if model is not None else None)
+        dancer = Dancer(asset=asset, fps=FPS, points=baked.positions, world=baked.world, name=song_path.name)
+        stages.start("preview")
+        files["preview.mp4"] = out / "preview.mp4"
+        render_preview(dancer, files["preview.mp4"], shot=shot,
+                       music=AudioTrack(song_path, offset=options.music_offset / FPS),
+                       options=RenderOptions(width=options.width, height=options.height, view="both"),
+                       progress=stages.step, inputs=tuple(inputs))
+        stages.stop()
+        stages.start("storyboard")
+        files["storyboard.png"] = out / "storyboard.png"
+        render_storyboard(dancer, files["storyboard.png"], shot=shot, title=f"{song_path.name}: classical director",
+                          options=RenderOptions(width=320, height=180), inputs=tuple(inputs))
+        stages.stop()
+
+    stats = shot_statistics(camera, joints=joints, fps=FPS)
+    report = {
+        "song": {"file": str(song_path), "seconds": round(analysis.duration, 3),
+                 "tempo_bpm": round(analysis.beats.tempo, 2),
+                 "music_offset_frames": analysis.offset, "beats": int(analysis.beats.beat_frames.size),
+                 "phrases": int(analysis.phrase_frames.size)},
+        "dance": {**dance_source, "frames": int(baked.n_frames), "seconds": round(baked.n_frames / FPS, 3),
+                  "model": str(model) if model is not None else "built-in mannequin (model.pmx)"},
+        "camera": {"director": "classic", "seed": int(options.seed), "n_shots": stats["n_shots"],
+                   "shots_per_minute": round(stats["shots_per_minute"], 2),
+                   "shot_size_histogram": stats["shot_size_histogram"],
+                   "shot_size_fraction": {k: round(v, 4) for k, v in stats["shot_size_fraction"].items()},
+                   "move_histogram": stats["move_histogram"],
+                   "cut_frames": stats["cut_frames"], "cut_times": [round(t, 3) for t in stats["cut_times"]],
+                   "n_keys": stats.get("n_keys"), "mean_fov": round(stats["mean_fov"], 2),
+                   "dancer_missing_rate": stats.get("dancer_missing_rate"),
+                   "dancer_half_missing_rate": stats.get("dancer_half_missing_rate"),
+                   "rule_of_180_violations": stats.get("rule_of_180_violations")},
+        "timings_seconds": stages.seconds,
+        "files": sorted([*files, "report.json"]),
+        **(extra_report or {}),
+    }
+    files["report.json"] = out / "report.json"
+    atomic_write_text(files["report.json"], json.dumps(_jsonable(report), indent=2, ensure_ascii=False) + "\n")
+    return FilmResult(out_dir=out, files=files, report=report)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def demo(
+    out_dir: PathLike,
+    *,
+    seconds: float = 30.0,
+    style: str = "pop",
+    bpm: float | None = None,
+    options: FilmOptions = FilmOptions(),
+    progress: Progress | None = None,
+) -> FilmResult:
+    """Generate a song (:func:`choreocam.synth.music.generate_song`, seeded by ``options.seed``), write it as
+    ``song.wav`` and film the procedural dance to it (:func:`film`).
+
+    Raises:
+        UsageError: outputs exist (without ``options.force``).
+        ConfigError: bad song settings.
+    """
+    from choreocam.synth.music import generate_song, song_metadata, write_song
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: not a folder")
+    _check_outputs(out, ["song.wav", *FILM_OUTPUTS], options.force, [])
+    out.mkdir(parents=True, exist_ok=True)
+    if progress is not None:
+        progress("song", 0, 0)
+    t0 = time.perf_counter()
+    song = generate_song(duration_s=float(seconds), seed=int(options.seed), style=style, bpm=bpm)
+    write_song(song, out / "song.wav")
+    made = round(time.perf_counter() - t0, 3)
+    meta = song_metadata(song)
+    summary = {k: meta[k] for k in ("style", "bpm", "key", "duration_s", "sections") if k in meta}
+    result = film(out / "song.wav", out, options=options, progress=progress,
+                  extra_report={"generated_song": {**summary, "seconds_to_generate": made}})
+    result.files = {"song.wav": out / "song.wav", **result.files}
+    return result
