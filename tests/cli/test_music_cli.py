@@ -52,3 +52,18 @@ def test_missing_song(tmp_path, capsys):
     assert main(["music", "beats", str(tmp_path / "none.mp3")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "does not exist" in err
+
+
+def test_music_generate_writes_the_song_and_its_ground_truth(tmp_path, capsys):
+    import json
+
+    import soundfile
+
+    out = tmp_path / "g.wav"
+    assert main(["music", "generate", "-o", str(out), "--seconds", "6", "--style", "house", "--seed", "1"]) == 0
+    assert "house" in capsys.readouterr().out
+    meta = json.loads(out.with_suffix(".json").read_text())
+    info = soundfile.info(str(out))
+    assert info.duration == pytest.approx(6.0, abs=1e-3) and meta["style"] == "house" and meta["beat_times"]
+    assert main(["music", "generate", "-o", str(out), "--style", "polka"]) == 2
+    assert "polka" in capsys.readouterr().err

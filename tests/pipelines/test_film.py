@@ -113,3 +113,29 @@ def test_film_command_no_render(tmp_path, song, capsys):
     assert "wrote camera.vmd" in text and "shots" in text
     assert main(["film", str(song), "--no-render", "--quiet", "-o", str(out)]) == 2
     assert "already exist" in capsys.readouterr().err
+
+
+def test_director_knobs_from_the_command_line():
+    from choreocam.cli.film import director_config
+
+    cfg = director_config(seed=4, shots_per_minute=30, intensity=0.0, shot_mix="full=2, medium=1")
+    assert cfg.seed == 4 and cfg.mean_shot_seconds == 2.0 and cfg.motion_intensity == 0.0
+    assert cfg.size_mix == (0.0, 2.0, 1.0, 0.0, 0.0) and cfg.min_shot_seconds <= 1.0
+    with pytest.raises(UsageError, match="unknown shot size 'wide'"):
+        director_config(seed=0, shot_mix="wide=1")
+    with pytest.raises(UsageError, match="--shots-per-minute must be in 1..60"):
+        director_config(seed=0, shots_per_minute=100)
+
+
+def test_camera_knobs_change_the_cut_rate(tmp_path, song, capsys):
+    dance = dance_vmd(tmp_path / "d.vmd", frames=290)
+    rates = []
+    for spm in ("8", "30"):
+        out = tmp_path / f"cam{spm}.vmd"
+        assert main(["camera", "generate", "--music", str(song), "--motion", str(dance), "--shots-per-minute", spm,
+                     "--intensity", "0", "-o", str(out)]) == 0
+        from choreocam.formats.vmd import camera_cuts
+
+        rates.append(len(camera_cuts(read_vmd(out).cameras)))
+    capsys.readouterr()
+    assert rates[1] > rates[0]

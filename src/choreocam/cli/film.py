@@ -11,7 +11,7 @@ from pathlib import Path
 
 from choreocam.core.errors import UsageError
 
-__all__ = ["camera_generate", "demo", "film", "stage_progress"]
+__all__ = ["camera_generate", "demo", "director_config", "film", "stage_progress"]
 
 DIRECTORS = ("classic",)
 _STAGE_TEXT = {"song": "generating the song", "model": "loading the model", "music": "analysing the music",
@@ -69,7 +69,44 @@ def _summary(result) -> str:  # noqa: ANN001 - FilmResult
     return "\n".join(lines)
 
 
-def _options(*, music_offset: float, seed: int, size: str, render: bool, force: bool):  # noqa: ANN202
+def director_config(*, seed: int, shots_per_minute: float | None = None, intensity: float | None = None,
+                    shot_mix: str | None = None):  # noqa: ANN201 - a DirectorConfig
+    """The director's style from command-line knobs (``None`` keeps a default).
+
+    ``shot_mix`` is ``"long=1,full=3,medium=2,closeup=1,face=0.5"`` (relative weights; sizes left out weigh 0).
+    """
+    import dataclasses
+
+    from choreocam.director import SHOT_SIZES, DirectorConfig
+
+    cfg = DirectorConfig(seed=seed)
+    changes: dict = {}
+    if shots_per_minute is not None:
+        if not 1.0 <= shots_per_minute <= 60.0:
+            raise UsageError(f"--shots-per-minute must be in 1..60, got {shots_per_minute:g}")
+        mean = 60.0 / shots_per_minute
+        changes["mean_shot_seconds"] = mean
+        changes["min_shot_seconds"] = min(cfg.min_shot_seconds, 0.5 * mean)
+        changes["max_shot_seconds"] = max(cfg.max_shot_seconds, 2.0 * mean)
+    if intensity is not None:
+        changes["motion_intensity"] = intensity
+    if shot_mix is not None:
+        weights = dict.fromkeys(SHOT_SIZES, 0.0)
+        for part in [p for p in shot_mix.split(",") if p.strip()]:
+            name, _, value = part.partition("=")
+            name = name.strip()
+            if name not in weights:
+                raise UsageError(f"--shot-mix: unknown shot size {name!r}; sizes are {', '.join(SHOT_SIZES)}")
+            try:
+                weights[name] = float(value)
+            except ValueError:
+                raise UsageError(f"--shot-mix: {part.strip()!r} must be SIZE=WEIGHT, e.g. full=3") from None
+        changes["size_mix"] = tuple(weights[k] for k in SHOT_SIZES)
+    return dataclasses.replace(cfg, **changes)
+
+
+def _options(*, music_offset: float, seed: int, size: str, render: bool, force: bool,  # noqa: ANN202
+             director=None):  # noqa: ANN001
     from choreocam.pipelines.film import FilmOptions
     from choreocam.render.preview import parse_size
 
@@ -77,15 +114,17 @@ def _options(*, music_offset: float, seed: int, size: str, render: bool, force: 
         raise UsageError(f"--music-offset must be a whole number of frames, got {music_offset!r}")
     width, height = parse_size(size)
     return FilmOptions(music_offset=int(music_offset), seed=seed, render=render, width=width, height=height,
-                       force=force)
+                       force=force, director=director)
 
 
 def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, music_offset: float, camera: str,
-         seed: int, size: str, render: bool, force: bool, show_progress: bool = True) -> str:
+         seed: int, size: str, render: bool, force: bool, show_progress: bool = True,
+         shots_per_minute: float | None = None, intensity: float | None = None, shot_mix: str | None = None) -> str:
     from choreocam.pipelines.film import film as run
 
     _director(camera)
-    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force)
+    style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
+    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force, director=style)
     with stage_progress(enabled=show_progress) as update:
         result = run(song, out_dir, dance=dance, model=model, options=options, progress=update)
     return _summary(result)
@@ -104,16 +143,18 @@ def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: 
 
 
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
-                    music_offset: float, seed: int) -> str:
+                    music_offset: float, seed: int, shots_per_minute: float | None = None,
+                    intensity: float | None = None, shot_mix: str | None = None) -> str:
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
     from choreocam.core.paths import ensure_distinct
-    from choreocam.director import DirectorConfig, shot_statistics
+    from choreocam.director import shot_statistics
     from choreocam.formats.model import read_model
     from choreocam.formats.vmd import read_vmd, write_vmd
     from choreocam.pipelines.film import FPS, analyse_song, direct_song
 
     _director(director)
+    style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
     if output.suffix.lower() != ".vmd":
         raise UsageError(f"{output}: the camera must be written as a .vmd file")
     if music_offset != int(music_offset):
@@ -125,7 +166,7 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
     mmd_model = read_model(model) if model is not None else build_mannequin()
     song = analyse_song(music, offset=int(music_offset), n_frames=int(vmd.bones["frame"].max()) + 1)
     joints = dcm_joint_positions(bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames), warn=False)
-    camera = direct_song(joints, song, config=DirectorConfig(seed=seed))
+    camera = direct_song(joints, song, config=style)
     write_vmd(camera.motion, output)
     stats = shot_statistics(camera, joints=joints, fps=FPS)
     return (f"wrote {output}: {len(camera.motion.cameras)} camera keys, {stats['n_shots']} shots "

@@ -32,7 +32,8 @@ motion_app = typer.Typer(help="Motion VMDs: play them on a model (forward kinema
 app.add_typer(motion_app, name="motion")
 model_app = typer.Typer(help="MMD models.", no_args_is_help=True)
 app.add_typer(model_app, name="model")
-music_app = typer.Typer(help="Songs: music features aligned to motion frames, beats and tempo.", no_args_is_help=True)
+music_app = typer.Typer(help="Songs: features aligned to motion frames, beats and tempo; generated songs.",
+                        no_args_is_help=True)
 app.add_typer(music_app, name="music")
 genre_app = typer.Typer(help="EnchantDance's music-genre network: train it, predict a song's genre.",
                         no_args_is_help=True)
@@ -188,6 +189,20 @@ def music_beats_cmd(
     typer.echo(write_beats(song, output, fps=fps, start_bpm=start_bpm))
 
 
+@music_app.command("generate")
+def music_generate_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="The .wav to write (beats and sections: .json).")],
+    seconds: Annotated[float, typer.Option("--seconds", help="Length in seconds.")] = 30.0,
+    style: Annotated[str, typer.Option("--style", help="pop, edm, house, hiphop, funk, rock or ballad.")] = "pop",
+    bpm: Annotated[float | None, typer.Option("--bpm", help="Tempo (default: drawn from the style).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same song.")] = 0,
+) -> None:
+    """Generate a song (drums, bass, chords, lead; intro, verses, choruses) with its beats and sections."""
+    from choreocam.cli.music import write_generated_song
+
+    typer.echo(write_generated_song(output, seconds=seconds, style=style, bpm=bpm, seed=seed))
+
+
 @genre_app.command("train")
 def genre_train_cmd(
     data_dir: Annotated[Path, typer.Argument(help="Folder of DATA_DIR/<genre>/<song>.(wav|mp3|flac|ogg|...).")],
@@ -240,6 +255,15 @@ def film_cmd(
     ] = 0,
     camera: Annotated[str, typer.Option("--camera", help="Camera director: classic.")] = "classic",
     seed: Annotated[int, typer.Option("--seed", help="Seed of the dance and the camera.")] = 0,
+    shots_per_minute: Annotated[
+        float | None, typer.Option("--shots-per-minute", help="Cut rate (default about 17).")
+    ] = None,
+    intensity: Annotated[
+        float | None, typer.Option("--intensity", help="Camera motion 0 (static) .. 1 (frequent, large moves).")
+    ] = None,
+    shot_mix: Annotated[
+        str | None, typer.Option("--shot-mix", help="Relative weights, e.g. long=1,full=3,medium=2,closeup=1,face=0.")
+    ] = None,
     size: Annotated[str, typer.Option("--size", help="Preview panel size (two panels side by side).")] = "640x360",
     render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
@@ -249,14 +273,15 @@ def film_cmd(
     from choreocam.cli.film import film
 
     typer.echo(film(song, output, dance=dance, model=model, music_offset=music_offset, camera=camera, seed=seed,
-                    size=size, render=render, force=force, show_progress=not quiet))
+                    size=size, render=render, force=force, show_progress=not quiet,
+                    shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix))
 
 
 @app.command("demo")
 def demo_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the outputs.")],
     seconds: Annotated[float, typer.Option("--seconds", help="Length of the generated song.")] = 30.0,
-    style: Annotated[str, typer.Option("--style", help="Song style (pop, edm, hiphop, house, ballad, rock, ...).")]
+    style: Annotated[str, typer.Option("--style", help="Song style: pop, edm, house, hiphop, funk, rock, ballad.")]
     = "pop",
     bpm: Annotated[float | None, typer.Option("--bpm", help="Tempo (default: drawn from the style).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the song, the dance and the camera.")] = 0,
@@ -285,12 +310,21 @@ def camera_generate_cmd(
         float, typer.Option("--music-offset", help="Motion frame at which the song starts.")
     ] = 0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the director.")] = 0,
+    shots_per_minute: Annotated[
+        float | None, typer.Option("--shots-per-minute", help="Cut rate (default about 17).")
+    ] = None,
+    intensity: Annotated[
+        float | None, typer.Option("--intensity", help="Camera motion 0 (static) .. 1 (frequent, large moves).")
+    ] = None,
+    shot_mix: Annotated[
+        str | None, typer.Option("--shot-mix", help="Relative weights, e.g. long=1,full=3,medium=2,closeup=1,face=0.")
+    ] = None,
 ) -> None:
     """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing)."""
     from choreocam.cli.film import camera_generate
 
     typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
-                               seed=seed))
+                               seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."

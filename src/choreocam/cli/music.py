@@ -109,3 +109,19 @@ def write_beats(song: Path, output: Path | None, *, fps: float, start_bpm: float
     atomic_write_text(output, text + "\n")
     return (f"wrote {output}: {info.beat_frames.size} beats, {info.downbeat_frames.size} downbeats, "
             f"tempo {info.tempo:.1f} BPM over {info.n_frames} frames at {fps:g} fps")
+
+
+def write_generated_song(output: Path, *, seconds: float, style: str, bpm: float | None, seed: int) -> str:
+    """``choreocam music generate``: a procedural song as WAV plus its ground truth (beats, sections) as JSON."""
+    from choreocam.synth.music import generate_song, song_metadata, write_song
+
+    if output.suffix.lower() != ".wav":
+        raise UsageError(f"{output}: the song is written as a .wav file")
+    song = generate_song(duration_s=seconds, seed=seed, style=style, bpm=bpm)
+    meta = song_metadata(song)
+    sidecar = output.with_suffix(".json")
+    write_song(song, output)
+    atomic_write_text(sidecar, json.dumps(meta, indent=1) + "\n")
+    sections = ", ".join(s["name"] for s in meta["sections"])
+    return (f"wrote {output}: {meta['duration_s']:.1f} s of {meta['style']} at {meta['bpm']:g} BPM in {meta['key']} "
+            f"({sections}); beats and sections in {sidecar}")
