@@ -46,7 +46,8 @@ def main() -> None:
     print(f"{'camera, render excluded':<28}{camera:>10.2f}   target <= 10 s")
     print(f"{'total':<28}{total:>10.2f}")
     cam = result.report["camera"]
-    print(f"\n{cam['n_shots']} shots, {cam['n_keys']} camera keys, dancer missing {100 * cam['dancer_missing_rate']:.2f} %")
+    missing = 100 * cam["dancer_missing_rate"]
+    print(f"\n{cam['n_shots']} shots, {cam['n_keys']} camera keys, dancer missing {missing:.2f} %")
 
 
 if __name__ == "__main__":

@@ -116,8 +116,9 @@ def main() -> None:
                                  options=RenderOptions(view=view, start=start, duration=n / dancer.fps))
             fps[view] = res.render_fps
         rows.append((name, asset.n_triangles, baked.n_frames, bake_s, draw, fps["shot"], fps["both"]))
-    print(f"# preview rendering, {n} frames at 640x360 (both: 1280x360); {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs; dance: {'WAVEFILE' if have else 'generated'}")
+    cpu = platform.processor() or platform.machine()
+    print(f"# preview rendering, {n} frames at 640x360 (both: 1280x360); {cpu}, {os.cpu_count()} CPUs; "
+          f"dance: {'WAVEFILE' if have else 'generated'}")
     print(f"{'model':<14}{'triangles':>10}{'bake (frames, s)':>20}{'draw fps':>10}{'shot mp4 fps':>14}"
           f"{'both mp4 fps':>14}{'3-min preview':>15}")
     for name, tris, frames, bake_s, draw, shot_fps, both_fps in rows:
