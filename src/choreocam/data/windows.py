@@ -27,6 +27,12 @@ __all__ = [
 ]
 
 
+def _check(value: object, name: str, *, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 class WindowSpec(tuple):
     """(length, stride) in frames, with the frame rate they are meant for: ``WindowSpec(150, 15, fps=30)``."""
 
@@ -54,12 +60,6 @@ DCM_TEST = WindowSpec(150, 75, fps=30.0)
 EDGE_AISTPP = WindowSpec(150, 15, fps=30.0)
 #: EnchantDance's AIST++ protocol: 240 frames every 40 at 60 fps (spec dance.md §1.5).
 ENCHANTDANCE_AISTPP = WindowSpec(240, 40, fps=60.0)
-
-
-def _check(value: object, name: str, *, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def n_windows(n_frames: int, length: int, stride: int) -> int:
