@@ -38,6 +38,10 @@ app.add_typer(music_app, name="music")
 genre_app = typer.Typer(help="EnchantDance's music-genre network: train it, predict a song's genre.",
                         no_args_is_help=True)
 app.add_typer(genre_app, name="genre")
+data_app = typer.Typer(help="Datasets: DCM, AIST++, ChoreoSpectrum3D; synthetic ones; checks.", no_args_is_help=True)
+app.add_typer(data_app, name="data")
+dcm_app = typer.Typer(help="The DCM dataset (DanceCamera3D).", no_args_is_help=True)
+data_app.add_typer(dcm_app, name="dcm")
 
 
 def _version(value: bool) -> None:
@@ -380,6 +384,61 @@ def storyboard_cmd(
 
     typer.echo(storyboard(motion, output, model=model, camera=camera, view=view, size=size, start=start,
                           duration=duration, style=style, columns=columns))
+
+
+@dcm_app.command("build")
+def data_dcm_build_cmd(
+    raw: Annotated[Path, typer.Option("--raw", help="The raw release: amc{i}/a{i}.wav, c{i}.vmd, m{i}.vmd.")],
+    model: Annotated[Path, typer.Option("--model", help="The model the motions are played on (PMX/PMD).")],
+    splits: Annotated[Path, typer.Option("--splits", help="Folder of train/validation/test.json, long2short.json, "
+                                                           "music_categories.json (file_size.json optional).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The processed release to write.")],
+    size_check: Annotated[bool, typer.Option("--size-check/--no-size-check", help="Compare with file_size.json.")]
+    = True,
+    workers: Annotated[int | None, typer.Option("--workers", help="Processes (default: all CPUs).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Write into existing split folders.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Build DCM's processed release (Train/Validation/Test) from the raw files, as the reference pipeline does."""
+    from choreocam.cli.data import dcm_build
+    from choreocam.cli.film import stage_progress
+
+    with stage_progress(enabled=not quiet) as update:
+        typer.echo(dcm_build(raw, model, splits, output, check_sizes=size_check, force=force, workers=workers,
+                             progress=update))
+
+
+@data_app.command("synth")
+def data_synth_cmd(
+    layout: Annotated[str, typer.Option("--layout", help="dcm, aistpp or choreospectrum.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The dataset folder to write.")],
+    minutes: Annotated[float | None, typer.Option("--minutes", help="Minutes of music (default: the preset's).")]
+    = None,
+    preset: Annotated[str, typer.Option("--preset", help="tiny (seconds, for tests) or small.")] = "small",
+    seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same dataset.")] = 0,
+    force: Annotated[bool, typer.Option("--force", help="Write into a non-empty folder.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Generate a paired music-dance(-camera) dataset in a real dataset's layout (songs, dances, cameras)."""
+    from choreocam.cli.data import synth
+    from choreocam.cli.film import stage_progress
+
+    with stage_progress(enabled=not quiet and layout == "dcm") as update:
+        typer.echo(synth(layout, output, minutes=minutes, preset=preset, seed=seed, force=force, progress=update))
+
+
+@data_app.command("check")
+def data_check_cmd(
+    folder: Annotated[Path, typer.Argument(help="The dataset folder.")],
+    layout: Annotated[str, typer.Option("--layout", help="dcm, dcm-raw, aistpp or choreospectrum.")],
+    as_json: Annotated[bool, typer.Option("--json", help="The report as JSON.")] = False,
+) -> int:
+    """Check a dataset folder without training on it: counts, durations, every problem named; exit 0 if usable."""
+    from choreocam.cli.data import check
+
+    text, code = check(folder, layout, as_json=as_json)
+    typer.echo(text)
+    return code
 
 
 def _one_line(message: str) -> str:

@@ -53,7 +53,10 @@ from choreocam.geometry.interpolation import MMD_FPS, frame_count, sample_times
 from choreocam.geometry.rotations import euler_to_quaternion
 from choreocam.synth.moves import BASE_POSE, FEET, SIDED_PREFIXES, Move, Pose, mirror_move, vocabulary
 
-__all__ = ["DEFAULT_MODEL_NAME", "DanceConfig", "MovePlacement", "ProceduralDance", "generate_dance"]
+__all__ = [
+    "DEFAULT_MODEL_NAME", "DanceConfig", "MovePlacement", "ProceduralDance", "bar_start_indices", "beat_grid_times",
+    "generate_dance", "song_sections",
+]
 
 #: Model name written into the VMD header: the mannequin's name.
 DEFAULT_MODEL_NAME = "マネキン"
@@ -184,7 +187,12 @@ def _rest() -> _Rest:
 
 
 # -- input validation -----------------------------------------------------------------------------
-def _times(name: str, values: object, *, allow_empty: bool) -> np.ndarray:
+def beat_grid_times(name: str, values: object, *, allow_empty: bool) -> np.ndarray:
+    """Validated (N,) float64 times in seconds, finite and strictly increasing (``name`` is quoted in errors).
+
+    Raises:
+        ConfigError: not numbers, not 1-d, not finite, not increasing, or empty when not ``allow_empty``.
+    """
     try:
         arr = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError):
@@ -203,7 +211,15 @@ def _times(name: str, values: object, *, allow_empty: bool) -> np.ndarray:
     return arr
 
 
-def _sections(sections: object, duration: float, last_beat: float, tol: float) -> np.ndarray:
+def song_sections(sections: object, duration: float, last_beat: float, tol: float) -> np.ndarray:
+    """Validated (S, 3) float64 rows (start s, end s, energy) covering 0 .. at least ``last_beat`` without gaps.
+
+    ``sections`` are triples or objects with ``start_s``, ``end_s`` and ``energy``; ``tol`` is the
+    tolerance in seconds of the coverage checks.
+
+    Raises:
+        ConfigError: malformed, unsorted, overlapping or gapped sections, or energy outside 0..1.
+    """
     rows = []
     try:
         items = list(sections)  # type: ignore[call-overload]
@@ -242,7 +258,12 @@ def _sections(sections: object, duration: float, last_beat: float, tol: float) -
     return arr
 
 
-def _downbeat_indices(downbeats: np.ndarray, beats: np.ndarray) -> np.ndarray:
+def bar_start_indices(downbeats: np.ndarray, beats: np.ndarray) -> np.ndarray:
+    """int64 indices into ``beats`` of the beats nearest each downbeat (bar starts), unique and sorted.
+
+    Raises:
+        ConfigError: a downbeat further than a quarter beat (plus a frame) from every beat.
+    """
     if len(downbeats) == 0:
         return np.zeros(0, np.int64)
     idx = np.clip(np.searchsorted(beats, downbeats), 1, len(beats) - 1)
@@ -570,7 +591,7 @@ def generate_dance(
     duration = _positive("duration_s", duration_s)
     fps = _positive("fps", fps)
     tol = 0.5 / MMD_FPS
-    beats = _times("beat_times", beat_times, allow_empty=False)
+    beats = beat_grid_times("beat_times", beat_times, allow_empty=False)
     if beats[0] < -tol or beats[-1] > duration + tol:
         raise ConfigError(f"beat_times must lie in [0, duration_s = {duration}] s, got {beats[0]:.4f}.."
                           f"{beats[-1]:.4f} s")
@@ -579,9 +600,9 @@ def generate_dance(
         k = int(np.argmin(gaps))
         raise ConfigError(f"beat_times {k} and {k + 1} are {gaps[k]:.4f} s apart: beats must be at least "
                           f"{_MIN_BEAT_INTERVAL:.4f} s (4 VMD frames) apart")
-    downbeats = _times("downbeat_times", downbeat_times, allow_empty=True)
-    bar_starts = _downbeat_indices(downbeats, beats)
-    secs = _sections(sections, duration, float(beats[-1]), tol)
+    downbeats = beat_grid_times("downbeat_times", downbeat_times, allow_empty=True)
+    bar_starts = bar_start_indices(downbeats, beats)
+    secs = song_sections(sections, duration, float(beats[-1]), tol)
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral | np.random.Generator) or \
             (isinstance(seed, numbers.Integral) and seed < 0):
         raise ConfigError(f"seed = {seed!r}: expected a non-negative integer or a numpy Generator")
