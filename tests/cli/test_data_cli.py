@@ -44,3 +44,21 @@ def test_usage_errors(tmp_path, capsys, args, message):
 def test_check_an_empty_dcm_folder(tmp_path, capsys):
     assert main(["data", "check", str(tmp_path), "--layout", "dcm"]) == 2
     assert "NOT usable" in capsys.readouterr().out
+
+
+def test_synth_build_and_check_dcm_through_the_command_line(tmp_path, capsys):
+    out = tmp_path / "synth"
+    assert main(["data", "synth", "--layout", "dcm", "--preset", "tiny", "--quiet", "-o", str(out)]) == 0
+    assert "synthetic DCM dataset" in capsys.readouterr().out
+    assert main(["data", "check", str(out / "raw"), "--layout", "dcm-raw"]) == 0
+    release = tmp_path / "release"
+    assert main(["data", "dcm", "build", "--raw", str(out / "raw"), "--model", str(out / "model.pmx"),
+                 "--splits", str(out / "split"), "--quiet", "--workers", "1", "-o", str(release)]) == 0
+    text = capsys.readouterr().out
+    assert "wrote the DCM release" in text
+    assert main(["data", "check", str(release), "--layout", "dcm"]) == 0
+    assert "usable" in capsys.readouterr().out
+    broken = next((release / "Test" / "CameraCentric").glob("*.json"))
+    broken.write_text("{not json")
+    assert main(["data", "check", str(release), "--layout", "dcm"]) == 2
+    assert broken.name in capsys.readouterr().out
