@@ -42,6 +42,9 @@ data_app = typer.Typer(help="Datasets: DCM, AIST++, ChoreoSpectrum3D; synthetic 
 app.add_typer(data_app, name="data")
 dcm_app = typer.Typer(help="The DCM dataset (DanceCamera3D).", no_args_is_help=True)
 data_app.add_typer(dcm_app, name="dcm")
+eval_app = typer.Typer(help="The papers' metrics on folders of results: tables (JSON, Markdown) and plots.",
+                       no_args_is_help=True)
+app.add_typer(eval_app, name="eval")
 
 
 def _version(value: bool) -> None:
@@ -439,6 +442,51 @@ def data_check_cmd(
     text, code = check(folder, layout, as_json=as_json)
     typer.echo(text)
     return code
+
+
+@eval_app.command("camera")
+def eval_camera_cmd(
+    gt: Annotated[Path, typer.Option("--gt", help="The DCM test folder (or the release root).")],
+    pred: Annotated[
+        list[Path] | None, typer.Option("--pred", help="Results: DanceCamera3D JSON or choreocam camera VMDs, per "
+                                                        "piece; repeat for several seeds (mean ± std).")
+    ] = None,
+    run: Annotated[
+        list[str] | None, typer.Option("--run", help="WEIGHT=FOLDER, repeated: the quality/diversity/fidelity "
+                                                      "trade-off over guidance weights (Figure 7).")
+    ] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Folder for metrics.json/.md and plots.")]
+    = None,
+    vmd_mode: Annotated[str, typer.Option("--vmd-mode", help="Replay VMD results like the dataset (dcm) or MMD.")]
+    = "dcm",
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the plots.")] = True,
+) -> None:
+    """DanceCamera3D's metrics (FID_k, FID_s, Dist_k, Dist_s, DMR, LCD, plus extras), GT row first."""
+    from choreocam.cli.evaluate import eval_camera
+
+    typer.echo(eval_camera(list(pred or []), gt, out=output, runs=list(run or []), vmd_mode=vmd_mode, plots=plots))
+
+
+@eval_app.command("dance")
+def eval_dance_cmd(
+    gt: Annotated[Path, typer.Option("--gt", help="The AIST++ annotation folder (motions/, splits/).")],
+    pred: Annotated[
+        list[Path] | None, typer.Option("--pred", help="Results: EDGE .pkl (full_pose), Bailando .npy "
+                                                        "(pred_position) or .npz joints; repeat for seeds.")
+    ] = None,
+    protocol: Annotated[str, typer.Option("--protocol", help="bailando, edge or enchantdance.")] = "bailando",
+    music: Annotated[Path | None, typer.Option("--music", help="Folder of the AIST++ music (for BAS).")] = None,
+    beats: Annotated[str, typer.Option("--beats", help="Music beats: bailando438 features or the tracker.")]
+    = "bailando438",
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Folder for metrics.json/.md and plots.")]
+    = None,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the plots.")] = True,
+) -> None:
+    """Dance metrics (FID_k, FID_g, Div_k, Div_g, BAS, PFC, plus extras) under a named protocol."""
+    from choreocam.cli.evaluate import eval_dance
+
+    typer.echo(eval_dance(list(pred or []), gt, protocol=protocol, out=output, music=music, beats=beats,
+                          plots=plots))
 
 
 def _one_line(message: str) -> str:

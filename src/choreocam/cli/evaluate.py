@@ -1,0 +1,67 @@
+"""``choreocam eval dance`` and ``choreocam eval camera``: the papers' metrics on folders of results.
+
+Plain functions that return the text to print; the wiring lives in :mod:`choreocam.cli.main`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from choreocam.core.errors import UsageError
+
+__all__ = ["eval_camera", "eval_dance"]
+
+
+def _runs(items: list[str]) -> dict[float, list[Path]]:
+    runs: dict[float, list[Path]] = {}
+    for item in items:
+        weight, sep, folder = item.partition("=")
+        try:
+            w = float(weight)
+        except ValueError:
+            w = None
+        if not sep or w is None or not folder:
+            raise UsageError(f"--run must be WEIGHT=FOLDER (e.g. 1.5=results/w1.5), got {item!r}")
+        runs.setdefault(w, []).append(Path(folder))
+    return runs
+
+
+def _table(report) -> str:  # noqa: ANN001 - MetricReport
+    from choreocam.evaluation.suite import markdown_table
+
+    return markdown_table(report)
+
+
+def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str], vmd_mode: str,
+                plots: bool) -> str:
+    from choreocam.pipelines.evaluate import evaluate_camera_dirs, evaluate_camera_runs
+
+    if vmd_mode not in ("dcm", "mmd"):
+        raise UsageError(f"--vmd-mode must be dcm or mmd, got {vmd_mode!r}")
+    if bool(pred) == bool(runs):
+        raise UsageError("give either --pred FOLDER (repeat it for several seeds) or --run WEIGHT=FOLDER, not both")
+    if runs:
+        if out is None:
+            raise UsageError("--run needs -o/--output for the trade-off table and plot")
+        reports = evaluate_camera_runs(_runs(runs), gt, out_dir=out, vmd_mode=vmd_mode, vmd_convention=vmd_mode,
+                                       plots=plots)
+        lines = [f"guidance weight {w:g}:\n{_table(r)}" for w, r in sorted(reports.items())]
+        return "\n\n".join(lines) + f"\n\nwrote {out}/tradeoff.json, tradeoff.md" + (", tradeoff.png" if plots else "")
+    report = evaluate_camera_dirs(pred if len(pred) > 1 else pred[0], gt, out_dir=out, vmd_mode=vmd_mode,
+                                  vmd_convention=vmd_mode, plots=plots)
+    tail = f"\n\nwrote {out}/metrics.json, metrics.md" + (" and plots" if plots else "") if out is not None else ""
+    return _table(report) + tail
+
+
+def eval_dance(pred: list[Path], gt: Path, *, protocol: str, out: Path | None, music: Path | None, beats: str,
+               plots: bool) -> str:
+    from choreocam.pipelines.evaluate import evaluate_dance_dirs
+
+    if not pred:
+        raise UsageError("give --pred FOLDER (repeat it for several seeds)")
+    if beats not in ("bailando438", "tracker"):
+        raise UsageError(f"--beats must be bailando438 or tracker, got {beats!r}")
+    report = evaluate_dance_dirs(pred if len(pred) > 1 else pred[0], gt, protocol=protocol, out_dir=out,
+                                 music_dir=music, beat_source=beats, plots=plots)
+    tail = f"\n\nwrote {out}/metrics.json, metrics.md" + (" and plots" if plots else "") if out is not None else ""
+    return _table(report) + tail
