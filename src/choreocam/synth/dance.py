@@ -55,7 +55,7 @@ from choreocam.synth.moves import BASE_POSE, FEET, SIDED_PREFIXES, Move, Pose, m
 
 __all__ = [
     "DEFAULT_MODEL_NAME", "DanceConfig", "MovePlacement", "ProceduralDance", "bar_start_indices", "beat_grid_times",
-    "generate_dance", "song_sections",
+    "foot_step_breakpoints", "generate_dance", "song_sections",
 ]
 
 #: Model name written into the VMD header: the mannequin's name.
@@ -395,6 +395,24 @@ def _foot_track(events: list[_Event], side: int, rest: _Rest, step_height: float
             xs, zs = _yaw_rotate(np.array(ev.yaw), np.array(lx), np.array(lz))
             x, z, yaw, lift = float(xs), float(zs), ev.yaw, ev.amplitude * offset[1]
         vals.append((ev.beat, x, z, lift, yaw, ev.amplitude))
+    return foot_step_breakpoints(vals, step_height=step_height, full_step=1.2)
+
+
+def foot_step_breakpoints(vals: list[tuple[float, ...]], *, step_height: float, full_step: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints of a foot from its targets per event, with a lifted step between planted positions.
+
+    Args:
+        vals: per event ``(beat, x, z, lift, yaw, amplitude)``, in time order.
+        step_height: lift at the middle of a full step (length units of x, z).
+        full_step: a step this long (or longer) is lifted by the whole ``step_height``; shorter ones
+            by proportionally less, at least half.
+
+    Returns:
+        ``(beats (K,), points (K, 4))``: x, z, lift, yaw at each breakpoint, piecewise linear in beats.
+        A foot that moves or turns between two planted events stays put until half a beat before
+        the second, is lifted at a quarter beat before it and lands on it.
+    """
     beats: list[float] = [vals[0][0]]
     points: list[tuple[float, ...]] = [vals[0][1:5]]
     for (b0, x0, z0, l0, y0, _), (b1, x1, z1, l1, y1, amp1) in zip(vals[:-1], vals[1:], strict=True):
@@ -404,7 +422,7 @@ def _foot_track(events: list[_Event], side: int, rest: _Rest, step_height: float
             if b1 - s > b0 + _TIE:
                 beats.append(b1 - s)
                 points.append((x0, z0, 0.0, y0))
-            h = step_height * max(amp1, 0.3) * min(1.0, max(0.5, dist / 1.2))
+            h = step_height * max(amp1, 0.3) * min(1.0, max(0.5, dist / full_step))
             beats.append(b1 - s / 2)
             points.append(((x0 + x1) / 2, (z0 + z1) / 2, h, (y0 + y1) / 2))
         beats.append(b1)

@@ -59,7 +59,13 @@ from choreocam.audio.aistpp import AISTPP_GENRES
 from choreocam.core.errors import ConfigError
 from choreocam.geometry.rotations import euler_to_matrix, matrix_to_axis_angle, rotation_about_axis
 from choreocam.geometry.smpl import SMPL_N_JOINTS, SMPL_REST_OFFSETS, smpl_forward_kinematics
-from choreocam.synth.dance import MovePlacement, bar_start_indices, beat_grid_times, song_sections
+from choreocam.synth.dance import (
+    MovePlacement,
+    bar_start_indices,
+    beat_grid_times,
+    foot_step_breakpoints,
+    song_sections,
+)
 from choreocam.synth.moves import BASE_POSE, FEET, MOVES, Move, Pose, mirror_move
 from choreocam.synth.music import STYLES
 
@@ -475,21 +481,7 @@ def _foot_track(events: list[_Event], side: int, legs: _Legs, step_height: float
             x, z = c * lx + s * lz, -s * lx + c * lz
             lift = ev.amplitude * offset[1] * MMD_UNIT_M
         vals.append((ev.beat, x, z, lift, yaw, ev.amplitude))
-    beats = [vals[0][0]]
-    points: list[tuple[float, ...]] = [vals[0][1:5]]
-    for (b0, x0, z0, l0, y0, _), (b1, x1, z1, l1, y1, amp1) in zip(vals[:-1], vals[1:], strict=True):
-        dist = math.hypot(x1 - x0, z1 - z0)
-        if l0 == 0.0 and l1 == 0.0 and (dist > 1e-9 or abs(y1 - y0) > 1e-9):
-            s = min(0.5, b1 - b0)
-            if b1 - s > b0 + _TIE:
-                beats.append(b1 - s)
-                points.append((x0, z0, 0.0, y0))
-            h = step_height * max(amp1, 0.3) * min(1.0, max(0.5, dist / 0.1))
-            beats.append(b1 - s / 2)
-            points.append(((x0 + x1) / 2, (z0 + z1) / 2, h, (y0 + y1) / 2))
-        beats.append(b1)
-        points.append((x1, z1, l1, y1))
-    return np.array(beats), np.array(points)
+    return foot_step_breakpoints(vals, step_height=step_height, full_step=0.1)
 
 
 # -- rotations -------------------------------------------------------------------------------------------
