@@ -13,7 +13,7 @@ from choreocam.core.errors import UsageError
 
 __all__ = ["camera_generate", "demo", "director_config", "film", "stage_progress"]
 
-DIRECTORS = ("classic",)
+DIRECTORS = ("classic", "model")
 _STAGE_TEXT = {"song": "generating the song", "model": "loading the model", "music": "analysing the music",
                "dance": "making the dance", "playback": "playing the dance", "director": "directing the camera",
                "export": "writing camera, dance and model", "preview": "rendering preview.mp4",
@@ -54,8 +54,7 @@ def stage_progress(*, enabled: bool = True) -> Iterator[Callable[[str, int, int]
 
 def _director(name: str) -> None:
     if name not in DIRECTORS:
-        raise UsageError(f"--camera/--director must be one of {', '.join(DIRECTORS)}, got {name!r} "
-                         "(the learned camera model comes with issue 9)")
+        raise UsageError(f"--camera/--director must be one of {', '.join(DIRECTORS)}, got {name!r}")
 
 
 def _summary(result) -> str:  # noqa: ANN001 - FilmResult
@@ -142,9 +141,30 @@ def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: 
            + _summary(result)
 
 
+def _model_camera(checkpoint: Path, song, joints, *, seed: int, steps: int, gw1: float, gw2: float):  # noqa: ANN001, ANN202
+    """The learned camera for joints on ``song``'s timeline (features computed for the checkpoint's kind)."""
+    import numpy as np
+
+    from choreocam.audio.features import music_features
+    from choreocam.pipelines.camera import CameraGenerationOptions, camera_to_vmd, generate_camera
+    from choreocam.pipelines.film import FPS
+    from choreocam.training.camera_task import load_camera_denoiser
+
+    net, normalizers, _ = load_camera_denoiser(checkpoint)
+    feats = music_features(song.y, sr=song.sr, fps=FPS, kind=net.config.music_features)
+    aligned = np.zeros((song.n_frames, feats.shape[1]), np.float32)  # the song starts at the music offset
+    src = np.arange(song.n_frames) - song.offset
+    ok = (src >= 0) & (src < feats.shape[0])
+    aligned[ok] = feats[src[ok]]
+    cam = generate_camera(net, normalizers, joints, aligned,
+                          options=CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed))
+    return camera_to_vmd(cam), cam
+
+
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
                     music_offset: float, seed: int, shots_per_minute: float | None = None,
-                    intensity: float | None = None, shot_mix: str | None = None) -> str:
+                    intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
+                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0) -> str:
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
     from choreocam.core.paths import ensure_distinct
@@ -166,6 +186,14 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
     mmd_model = read_model(model) if model is not None else build_mannequin()
     song = analyse_song(music, offset=int(music_offset), n_frames=int(vmd.bones["frame"].max()) + 1)
     joints = dcm_joint_positions(bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames), warn=False)
+    if checkpoint is not None or director == "model":
+        if checkpoint is None:
+            raise UsageError("--director model needs --checkpoint RUN_DIR (a run of `choreocam train camera`)")
+        motion_out, cam = _model_camera(checkpoint, song, joints, seed=seed, steps=steps, gw1=gw1, gw2=gw2)
+        write_vmd(motion_out, output)
+        return (f"wrote {output}: {len(motion_out.cameras)} camera keys, {len(cam.cuts) + 1} shots over "
+                f"{song.n_frames / FPS:.1f} s (learned camera from {checkpoint}, {steps} DDIM steps, "
+                f"gw1 {gw1:g}, gw2 {gw2:g}, seed {seed})")
     camera = direct_song(joints, song, config=style)
     write_vmd(camera.motion, output)
     stats = shot_statistics(camera, joints=joints, fps=FPS)

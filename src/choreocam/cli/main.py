@@ -45,6 +45,8 @@ data_app.add_typer(dcm_app, name="dcm")
 eval_app = typer.Typer(help="The papers' metrics on folders of results: tables (JSON, Markdown) and plots.",
                        no_args_is_help=True)
 app.add_typer(eval_app, name="eval")
+train_app = typer.Typer(help="Train the learned models (PyTorch Lightning; one device or many).", no_args_is_help=True)
+app.add_typer(train_app, name="train")
 
 
 def _version(value: bool) -> None:
@@ -312,7 +314,13 @@ def camera_generate_cmd(
     model: Annotated[
         Path | None, typer.Option("--model", help="PMX/PMD model the dance plays on (default: the mannequin).")
     ] = None,
-    director: Annotated[str, typer.Option("--director", help="Camera director: classic.")] = "classic",
+    director: Annotated[str, typer.Option("--director", help="classic, or model (with --checkpoint).")] = "classic",
+    checkpoint: Annotated[
+        Path | None, typer.Option("--checkpoint", help="A run of `choreocam train camera`: the learned camera.")
+    ] = None,
+    steps: Annotated[int, typer.Option("--steps", help="DDIM steps of the learned camera.")] = 50,
+    gw1: Annotated[float, typer.Option("--gw1", help="Guidance weight on the dance (learned camera).")] = 1.75,
+    gw2: Annotated[float, typer.Option("--gw2", help="Guidance weight on the music (learned camera).")] = 1.0,
     music_offset: Annotated[
         float, typer.Option("--music-offset", help="Motion frame at which the song starts.")
     ] = 0,
@@ -331,7 +339,8 @@ def camera_generate_cmd(
     from choreocam.cli.film import camera_generate
 
     typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
-                               seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix))
+                               seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
+                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."
@@ -487,6 +496,36 @@ def eval_dance_cmd(
 
     typer.echo(eval_dance(list(pred or []), gt, protocol=protocol, out=output, music=music, beats=beats,
                           plots=plots))
+
+
+@train_app.command("camera")
+def train_camera_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Run folder (checkpoints, logs).")],
+    data: Annotated[Path | None, typer.Option("--data", help="The DCM release (Train/, Validation/).")] = None,
+    preset: Annotated[str, typer.Option("--preset", help="paper (the reference size) or tiny (CPU tests).")]
+    = "paper",
+    music_features: Annotated[str, typer.Option("--music-features", help="fact35, bailando438 or jukebox.")]
+    = "fact35",
+    devices: Annotated[int, typer.Option("--devices", help="Devices (GPUs, or CPU processes); DDP when > 1.")] = 1,
+    precision: Annotated[str, typer.Option("--precision", help="32, bf16 or 16 (mixed).")] = "32",
+    max_steps: Annotated[int | None, typer.Option("--max-steps", help="Stop after this many steps in all.")] = None,
+    max_minutes: Annotated[float | None, typer.Option("--max-minutes", help="Stop after this many minutes.")]
+    = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per device and step.")] = 128,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --output from its last checkpoint.")]
+    = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print parameters and FLOPs per window, then exit.")]
+    = False,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the initialisation, data order and noise.")] = 0,
+) -> None:
+    """Train DanceCamera3D's camera diffusion model (Adan, EMA, losses of the paper) on a DCM release."""
+    from choreocam.cli.train import train_camera
+
+    if data is None and not dry_run:
+        raise typer.BadParameter("--data is required unless --dry-run", param_hint="--data")
+    typer.echo(train_camera(data, output, preset=preset, music_features=music_features, devices=devices,
+                            precision=precision, max_steps=max_steps, max_minutes=max_minutes,
+                            batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed))
 
 
 def _one_line(message: str) -> str:

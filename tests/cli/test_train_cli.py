@@ -1,0 +1,48 @@
+from __future__ import annotations
+
+import pytest
+
+from choreocam.cli.main import main
+from choreocam.formats.vmd import read_vmd
+from tests.fixtures.render_builders import dance_vmd
+
+
+def test_dry_run_prints_the_reference_size(tmp_path, capsys):
+    assert main(["train", "camera", "--dry-run", "--music-features", "jukebox", "-o", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "55,269,384 parameters" in out and "11.97 GFLOP" in out
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--preset", "lstm"], "--preset must be one of paper, tiny"),
+    (["--precision", "8"], "--precision must be one of 32, bf16, 16"),
+    (["--preset", "tiny"], "give --max-steps or --max-minutes"),
+])
+def test_train_usage_errors(tmp_path, capsys, args, message):
+    assert main(["train", "camera", "--data", str(tmp_path), "-o", str(tmp_path / "r"), *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_train_then_generate_a_learned_camera(tmp_path, capsys):
+    from choreocam.pipelines.synth_dcm import synth_dcm
+    from choreocam.synth.music import generate_song, write_song
+
+    report = synth_dcm(tmp_path / "dcm", preset="tiny", seed=0)
+    run = tmp_path / "run"
+    assert main(["train", "camera", "--data", str(report.release_dir), "--preset", "tiny", "--max-steps", "3",
+                 "--batch-size", "4", "-o", str(run)]) == 0
+    assert "trained 3 steps" in capsys.readouterr().out
+    assert main(["train", "camera", "--data", str(report.release_dir), "--preset", "tiny", "--max-steps", "5",
+                 "--batch-size", "4", "--resume", "-o", str(run)]) == 0
+    assert "now at step 5" in capsys.readouterr().out
+    song = tmp_path / "song.wav"
+    write_song(generate_song(duration_s=8.0, seed=1, sr=22050), song)
+    dance = dance_vmd(tmp_path / "d.vmd", frames=230)
+    out = tmp_path / "cam.vmd"
+    assert main(["camera", "generate", "--music", str(song), "--motion", str(dance), "--checkpoint", str(run),
+                 "--steps", "3", "-o", str(out)]) == 0
+    assert "learned camera" in capsys.readouterr().out
+    motion = read_vmd(out)
+    last_key = int(read_vmd(dance).bones["frame"].max())
+    assert motion.is_camera_file() and int(motion.cameras["frame"].max()) == last_key
