@@ -46,3 +46,13 @@ def test_train_then_generate_a_learned_camera(tmp_path, capsys):
     motion = read_vmd(out)
     last_key = int(read_vmd(dance).bones["frame"].max())
     assert motion.is_camera_file() and int(motion.cameras["frame"].max()) == last_key
+    film_dir = tmp_path / "film"
+    assert main(["film", str(song), "--dance", str(dance), "--camera", "model", "--camera-checkpoint", str(run),
+                 "--steps", "2", "--no-render", "--quiet", "-o", str(film_dir)]) == 0
+    capsys.readouterr()
+    import json
+
+    report = json.loads((film_dir / "report.json").read_text())
+    assert report["camera"]["director"].startswith("model") and (film_dir / "camera.vmd").is_file()
+    assert main(["film", str(song), "--camera", "model", "--no-render", "--quiet", "-o", str(tmp_path / "x")]) == 2
+    assert "--camera-checkpoint" in capsys.readouterr().err

@@ -118,14 +118,23 @@ def _options(*, music_offset: float, seed: int, size: str, render: bool, force: 
 
 def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, music_offset: float, camera: str,
          seed: int, size: str, render: bool, force: bool, show_progress: bool = True,
-         shots_per_minute: float | None = None, intensity: float | None = None, shot_mix: str | None = None) -> str:
+         shots_per_minute: float | None = None, intensity: float | None = None, shot_mix: str | None = None,
+         camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0) -> str:
     from choreocam.pipelines.film import film as run
 
     _director(camera)
     style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
     options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force, director=style)
+    camera_fn = None
+    if camera == "model":
+        if camera_checkpoint is None:
+            raise UsageError("--camera model needs --camera-checkpoint RUN_DIR (a run of `choreocam train camera`)")
+
+        def camera_fn(joints, analysis):  # noqa: ANN001, ANN202
+            return _model_camera(camera_checkpoint, analysis, joints, seed=seed, steps=steps, gw1=gw1, gw2=gw2)[0]
     with stage_progress(enabled=show_progress) as update:
-        result = run(song, out_dir, dance=dance, model=model, options=options, progress=update)
+        result = run(song, out_dir, dance=dance, model=model, options=options, progress=update, camera_fn=camera_fn,
+                     camera_name="classic" if camera_fn is None else f"model ({camera_checkpoint})")
     return _summary(result)
 
 

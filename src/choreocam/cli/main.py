@@ -262,7 +262,11 @@ def film_cmd(
     music_offset: Annotated[
         float, typer.Option("--music-offset", help="Motion frame at which the song starts (WAVEFILE: 160).")
     ] = 0,
-    camera: Annotated[str, typer.Option("--camera", help="Camera director: classic.")] = "classic",
+    camera: Annotated[str, typer.Option("--camera", help="classic (the director) or model (learned).")] = "classic",
+    camera_checkpoint: Annotated[
+        Path | None, typer.Option("--camera-checkpoint", help="With --camera model: a `train camera` run.")
+    ] = None,
+    steps: Annotated[int, typer.Option("--steps", help="DDIM steps of the learned camera.")] = 50,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the dance and the camera.")] = 0,
     shots_per_minute: Annotated[
         float | None, typer.Option("--shots-per-minute", help="Cut rate (default about 17).")
@@ -283,7 +287,8 @@ def film_cmd(
 
     typer.echo(film(song, output, dance=dance, model=model, music_offset=music_offset, camera=camera, seed=seed,
                     size=size, render=render, force=force, show_progress=not quiet,
-                    shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix))
+                    shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
+                    camera_checkpoint=camera_checkpoint, steps=steps))
 
 
 @app.command("demo")

@@ -224,6 +224,8 @@ def film(
     options: FilmOptions = FilmOptions(),
     progress: Progress | None = None,
     extra_report: dict[str, Any] | None = None,
+    camera_fn: Callable[[np.ndarray, SongAnalysis], Any] | None = None,
+    camera_name: str = "classic",
 ) -> FilmResult:
     """Film a dance to a song: write the camera, the dance, the preview, the storyboard and a report.
 
@@ -235,6 +237,9 @@ def film(
         options: offset, seed, director style, preview size, ``force``.
         progress: per-stage progress callback.
         extra_report: more entries for report.json (e.g. how a generated song was made).
+        camera_fn: another camera maker (e.g. the learned camera): ``(joints (F, 60, 3), song) →``
+            camera :class:`~choreocam.formats.vmd.VmdMotion`; default the classical director.
+        camera_name: what ``report.json`` calls the camera maker.
 
     Raises:
         UsageError: outputs exist (without ``force``) or would overwrite an input.
@@ -296,12 +301,16 @@ def film(
     stages.stop()
 
     stages.start("director")
-    camera = direct_song(joints, analysis, config=_director_config(options))
+    if camera_fn is None:
+        camera = direct_song(joints, analysis, config=_director_config(options))
+        camera_motion = camera.motion
+    else:
+        camera = camera_motion = camera_fn(joints, analysis)
     stages.stop()
 
     stages.start("export")
     files["camera.vmd"] = out / "camera.vmd"
-    write_vmd(camera.motion, files["camera.vmd"])
+    write_vmd(camera_motion, files["camera.vmd"])
     files["dance.vmd"] = out / "dance.vmd"
     if dance is not None:
         tmp = out / ".dance.vmd.part"
@@ -345,7 +354,7 @@ def film(
                  "phrases": int(analysis.phrase_frames.size)},
         "dance": {**dance_source, "frames": int(baked.n_frames), "seconds": round(baked.n_frames / FPS, 3),
                   "model": str(model) if model is not None else "built-in mannequin (model.pmx)"},
-        "camera": {"director": "classic", "seed": int(options.seed), "n_shots": stats["n_shots"],
+        "camera": {"director": camera_name, "seed": int(options.seed), "n_shots": stats["n_shots"],
                    "shots_per_minute": round(stats["shots_per_minute"], 2),
                    "shot_size_histogram": stats["shot_size_histogram"],
                    "shot_size_fraction": {k: round(v, 4) for k, v in stats["shot_size_fraction"].items()},
