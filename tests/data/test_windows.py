@@ -35,3 +35,12 @@ def test_bad_settings():
         n_windows(100, 10, 0)
     with pytest.raises(ConfigError, match="n_frames must be an integer >= 0"):
         n_windows(-1, 10, 1)
+
+
+def test_windows_from_counts():
+    from choreocam.data.windows import windows_from_counts
+
+    seq, start = windows_from_counts([2, 0, 3], 15)
+    assert seq.tolist() == [0, 0, 2, 2, 2] and start.tolist() == [0, 15, 0, 15, 30]
+    with pytest.raises(ConfigError, match="window counts must be >= 0"):
+        windows_from_counts([1, -1], 15)

@@ -56,7 +56,7 @@ from choreocam.core.errors import ChoreocamError, ConfigError, FormatError
 from choreocam.core.paths import PathLike, atomic_write, atomic_write_text
 from choreocam.data.check import CheckReport
 from choreocam.data.representations import EDGE_151, encode_edge151, encode_enchantdance219
-from choreocam.data.windows import EDGE_AISTPP, ENCHANTDANCE_AISTPP, WindowSpec, n_windows
+from choreocam.data.windows import EDGE_AISTPP, ENCHANTDANCE_AISTPP, WindowSpec, n_windows, windows_from_counts
 from choreocam.formats.safe_pickle import safe_pickle_load
 
 __all__ = [
@@ -488,9 +488,7 @@ class AistppWindowDataset(Dataset):
             counts.append(count)
         counts_a = np.asarray(counts, dtype=np.int64)
         self.window_counts = counts_a
-        self._seq = np.repeat(np.arange(len(counts_a), dtype=np.int64), counts_a)
-        first = np.concatenate([[0], np.cumsum(counts_a)[:-1]]).astype(np.int64)
-        self._start = (np.arange(int(counts_a.sum()), dtype=np.int64) - np.repeat(first, counts_a)) * w.stride
+        self._seq, self._start = windows_from_counts(counts_a, w.stride)
         if len(self._seq) == 0:
             warnings.warn(f"{self.root}: split {split!r} has no {self.protocol.name} windows", stacklevel=2)
 

@@ -34,7 +34,7 @@ from choreocam.core.paths import PathLike, atomic_write, atomic_write_text
 from choreocam.data.aistpp import DanceWindow, read_name_list
 from choreocam.data.check import CheckReport
 from choreocam.data.representations import ENCHANTDANCE_219
-from choreocam.data.windows import WindowSpec, n_windows
+from choreocam.data.windows import WindowSpec, n_windows, windows_from_counts
 
 __all__ = [
     "CHOREOSPECTRUM_FPS",
@@ -192,9 +192,7 @@ class ChoreoSpectrumDataset(Dataset):
         self.genres = [(-1 if genre_of is None else int(genre_of(n))) for n in self.names]
         counts = np.array([n_windows(m.shape[0], window.length, window.stride) for m in self._motion], dtype=np.int64)
         self.window_counts = counts
-        self._seq = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-        first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        self._start = (np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(first, counts)) * window.stride
+        self._seq, self._start = windows_from_counts(counts, window.stride)
         if len(self._seq) == 0:
             warnings.warn(f"{self.root}: split {split!r} has no windows of {window.length} frames", stacklevel=2)
 

@@ -24,6 +24,7 @@ __all__ = [
     "n_windows",
     "window_index",
     "window_starts",
+    "windows_from_counts",
 ]
 
 
@@ -81,7 +82,18 @@ def window_index(lengths: Sequence[int] | np.ndarray, length: int, stride: int) 
     """
     lens = [int(n) for n in np.asarray(lengths, dtype=np.int64).reshape(-1)]
     counts = np.array([n_windows(n, length, stride) for n in lens], dtype=np.int64)
-    seq = np.repeat(np.arange(len(lens), dtype=np.int64), counts)
-    first = np.concatenate([[0], np.cumsum(counts)[:-1]]) if len(lens) else np.zeros(0, np.int64)
-    starts = (np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(first, counts)) * int(stride)
+    return windows_from_counts(counts, stride)
+
+
+def windows_from_counts(counts: Sequence[int] | np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sequence index, start frame) of every window when sequence ``i`` holds ``counts[i]`` windows.
+
+    For datasets whose window counts are capped by something else than the length (the music, for example).
+    """
+    c = np.asarray(counts, dtype=np.int64).reshape(-1)
+    if np.any(c < 0):
+        raise ConfigError("window counts must be >= 0")
+    seq = np.repeat(np.arange(len(c), dtype=np.int64), c)
+    first = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.int64) if len(c) else np.zeros(0, np.int64)
+    starts = (np.arange(int(c.sum()), dtype=np.int64) - np.repeat(first, c)) * int(_check(stride, "window stride"))
     return seq, starts

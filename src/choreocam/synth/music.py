@@ -738,7 +738,7 @@ def _plan_sections(n_bars: int, st: Style, rng: np.random.Generator) -> list[tup
         name = form[i] if i < len(form) else repeat[(i - len(form)) % len(repeat)]
         want = max(1, unit // 2) if name == "build" else unit
         length = min(want, left)
-        if 0 < left - length < max(1, unit // 2):  # do not leave a stub: absorb it
+        if 0 < left - length < max(1, unit // 2):  # a remainder shorter than half a phrase joins this section
             length = left
         names.append((name, length))
         left -= length
