@@ -143,6 +143,8 @@ def test_toy_loss_falls_and_logs(tmp_path: Path) -> None:
     assert {"train/mse", "train/mae", "lr", "train/samples_per_s"} <= set(train[-1])
     csv = list((tmp_path / "run" / "logs" / "csv").glob("version_*/metrics.csv"))
     assert len(csv) == 1 and "train/loss" in csv[0].read_text().splitlines()[0]
+    events = list((tmp_path / "run" / "tensorboard").glob("events.out.tfevents.*"))  # TensorBoard (tensorboardX)
+    assert len(events) == 1 and b"train/loss" in events[0].read_bytes() and b"val_ema/loss" in events[0].read_bytes()
     assert res.checkpoint == latest_checkpoint(tmp_path / "run")
     assert res.checkpoint is not None and res.checkpoint.name == "step-00000150"
     # keep_checkpoints=3 keeps 50, 100, 150
