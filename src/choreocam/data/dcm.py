@@ -71,6 +71,7 @@ __all__ = [
     "check_dcm_raw",
     "fit_dcm_normalizers",
     "list_dcm_pieces",
+    "piece_music",
     "read_camera_centric",
     "read_dcm_piece",
     "read_global_transforms",
@@ -553,6 +554,28 @@ def _piece_music(path: Path, kind: str, n: int, cache: Any, opts: Mapping[str, A
     if len(feats) < n:  # the sample rounding of the cut may lose the last frame or two
         feats = np.concatenate([feats, np.repeat(feats[-1:], n - len(feats), axis=0)])
     return feats[:n]
+
+
+def piece_music(piece: DcmPiece, kind: str, *, cache: Any = None, **options: Any) -> np.ndarray:
+    """(T, D) music features of a whole piece at 30 fps, one row per camera frame (what the windows slice).
+
+    Args:
+        piece: a :func:`read_dcm_piece` result.
+        kind: ``fact35``, ``bailando438`` or ``jukebox`` (:func:`choreocam.audio.features.music_features`).
+        cache: an optional :class:`~choreocam.data.cache.ArrayCache`.
+        **options: ``start_bpm``, ``jukebox_weights``, ``jukebox_backbone`` as for the window dataset.
+
+    Raises:
+        ConfigError: an unknown feature kind.
+        FormatError: the audio is missing or shorter than the camera.
+    """
+    from choreocam.audio.features import FEATURE_DIMS  # noqa: PLC0415
+
+    if kind not in FEATURE_DIMS:
+        raise ConfigError(f"piece_music: unknown music features {kind!r}; expected one of {list(FEATURE_DIMS)}")
+    if not piece.audio_path.is_file():
+        raise FormatError(f"{piece.audio_path}: audio file is missing")
+    return _piece_music(piece.audio_path, kind, piece.camera.n_frames, cache, options)
 
 
 def fit_dcm_normalizers(dataset: DcmWindowDataset) -> DcmNormalizers:
