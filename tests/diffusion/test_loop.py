@@ -181,3 +181,27 @@ def test_loop_bad_inputs() -> None:
         sample(m, s, (B, 0, C), generator=g, conditions=conds())
     with pytest.raises(ConfigError, match="fn must be callable"):
         FunctionDenoiser(3)
+
+
+@pytest.mark.parametrize("prediction", ["x0", "eps", "v"])
+def test_project_x0_steers_the_clean_estimate(prediction: str) -> None:
+    def model(x_t, t, conditions, keep):  # any network output in the sampler's parameterization
+        return torch.tanh(x_t + conditions["dance"][..., :C])
+
+    def run_with(project, eta=0.0):
+        s = DDIMSampler(SCHED, eta=eta, prediction=prediction)
+        s.set_timesteps(5)
+        return sample(FunctionDenoiser(model), s, (B, T, C), generator=torch.Generator().manual_seed(2),
+                      conditions=conds(), project_x0=project)
+
+    base = run_with(None)
+    seen = []
+    same = run_with(lambda x0, k, t: (seen.append((k, t)), x0)[1])
+    torch.testing.assert_close(same, base)
+    assert [k for k, _ in seen] == [0, 1, 2, 3, 4] and seen[0][1] > seen[-1][1]
+    target = torch.full((B, T, C), 0.25)
+    # projecting every estimate onto a constant: DDIM's final sample is that constant
+    torch.testing.assert_close(run_with(lambda x0, k, t: target.clone()), target, atol=1e-4, rtol=0)
+    torch.testing.assert_close(run_with(lambda x0, k, t: target.clone(), eta=1.0), target, atol=1e-4, rtol=0)
+    with pytest.raises(ConfigError, match="project_x0 must return a tensor of shape"):
+        run_with(lambda x0, k, t: x0[:1])

@@ -64,6 +64,7 @@ from torch import Tensor
 
 from choreocam.core.errors import ConfigError
 from choreocam.diffusion.guidance import Branch, Guidance, InpaintConstraint
+from choreocam.diffusion.parameterization import eps_from_x0, split_prediction, v_from_x0_eps
 from choreocam.diffusion.samplers import Sampler, StepOutput
 
 __all__ = ["Denoiser", "FunctionDenoiser", "StepInfo", "sample"]
@@ -152,6 +153,26 @@ def _keep_masks(
     return keep
 
 
+def _projected(model_output: Tensor, x_t: Tensor, t: int, k: int, sampler: Sampler,
+               project: Callable[[Tensor, int, int], Tensor]) -> Tensor:
+    """The model output whose x̂₀ is ``project(x̂₀)``, in the sampler's parameterization (ε re-derived from x_t)."""
+    prediction = getattr(sampler, "prediction", None)
+    schedule = getattr(sampler, "schedule", None)
+    if prediction is None or schedule is None:
+        raise ConfigError("sample: project_x0 needs a sampler with .prediction and .schedule")
+    a = schedule.alphas_cumprod[int(t)].to(dtype=x_t.dtype, device=x_t.device)
+    x0, _ = split_prediction(model_output, x_t, a, prediction=prediction)
+    x0p = project(x0, k, int(t))
+    if not isinstance(x0p, Tensor) or x0p.shape != x0.shape:
+        raise ConfigError(f"sample: project_x0 must return a tensor of shape {tuple(x0.shape)}")
+    if x0p is x0:
+        return model_output
+    if prediction == "x0":
+        return x0p
+    eps = eps_from_x0(x_t, x0p, a)
+    return eps if prediction == "eps" else v_from_x0_eps(x0p, eps, a)
+
+
 def sample(
     denoise_fn: Denoiser,
     sampler: Sampler,
@@ -167,6 +188,7 @@ def sample(
     x_T: Tensor | None = None,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str | None = None,
+    project_x0: Callable[[Tensor, int, int], Tensor] | None = None,
 ) -> Tensor:
     """Runs the reverse diffusion process and returns the clean samples x₀.
 
@@ -188,6 +210,11 @@ def sample(
         x_T: initial noise of ``shape``; drawn from ``generator`` when omitted.
         dtype: dtype of the drawn noise (ignored when ``x_T`` is given).
         device: device of the drawn noise (ignored when ``x_T`` is given).
+        project_x0: ``project_x0(x0_hat, step_index, t) -> x0'`` applied to the guided clean-sample estimate
+            before every sampler step (the sampler then steps from x0' and the ε it implies for ``x_t``).
+            Constraints that live outside the sample space go here, e.g. the overlap of latent windows, which
+            is only defined after decoding (choreocam.pipelines.dance). It needs ``sampler.prediction`` and
+            ``sampler.schedule``; return the input unchanged to skip a step.
 
     Returns:
         ``(shape)`` tensor: the final sample (the sampler's last x₀ estimate, with ``inpaint.finalize``).
@@ -246,6 +273,8 @@ def sample(
             t_in = torch.full((batch,), t, dtype=torch.long, device=x.device)
             preds = [denoise_fn(x, t_in, c) for c in caches]
         model_output = guidance.combine(preds, step_index=k, num_steps=num_steps) if guidance else preds[0]
+        if project_x0 is not None:
+            model_output = _projected(model_output, x, t, k, sampler, project_x0)
         out = sampler.step(model_output, t, x, generator=generator)
         t_prev = sampler.previous_timestep(t)
         x = out.prev_sample
