@@ -1,0 +1,509 @@
+"""EnchantDance's latent denoiser: a transformer over [latent tokens, time token, music tokens] predicting ε.
+
+Written from spec dance.md §5.2–§5.4 and the paper's method section. With ``d = d_model``, ``L`` latent
+tokens of width d (the Dance VAE's latent), a noisy latent ``z_t (B, L, d)``, an integer timestep ``t``,
+per-frame music features ``m (B, T, music_dim)`` and optionally a genre index ``g (B,)``:
+
+1. Time token: sinusoid of width ``time_embed_dim`` (half = H, frequencies exp(−ln(10⁴)·k/H), k < H,
+   flipped to **[cos, sin]**; the release's 4800 = its music width), then Linear → SiLU → Linear(d → d).
+2. Music tokens, two variants:
+
+   * ``music_encoder=True`` (the paper's path, ``paper`` preset): per frame, the music features
+     concatenated with the genre one-hot of ``n_genres`` (the paper's ĝ ‖ M̄) →
+     ``Linear(music_dim + n_genres → music_encoder_dim)`` (512) → ``n_music_encoder_layers`` (2) pre-norm
+     transformer encoder layers (8 heads, FFN 1024, GELU, dropout; fixed sinusoidal positions added to their
+     input), chained — each layer consumes the previous one's output — → ``Linear(512 → d)``.
+     The concatenation is computed as ``W_m·m + W_g·onehot(g) + b`` with the one Linear's weight split by
+     columns, so that classifier-free guidance can swap each part for a learned null: where the music is
+     dropped ``W_m·m`` is replaced by ``null_music`` (a learned 512-vector on every frame), where the genre
+     is dropped (or unknown, ``g < 0``) ``W_g·onehot(g)`` by ``null_genre``. The two keep masks are
+     independent ("music" and "genre").
+   * ``music_encoder=False`` (the release's path, ``release`` preset): ``ReLU`` on the raw features, then
+     ``Linear(music_dim → d)`` per frame; no genre. With a drop probability the dropped rows get
+     ``null_music`` (a learned d-vector on every frame) — the release itself has no condition dropout,
+     so its parameter count (9 631 744) excludes it: ``cfg_null=False``.
+
+3. Sequence ``[z_t (L tokens), time (1), music (T)]``; fixed sinusoidal positions (sin on even, cos on odd
+   channels, base 10⁴) are added, then dropout.
+4. ``n_layers`` (9) ``torch.nn.TransformerEncoderLayer`` (post-norm, d, ``n_heads`` 4, FFN 1024, GELU,
+   dropout), no final norm, no mask.
+5. Output tokens ``0 … L − 1`` are the predicted noise ε̂ ``(B, L, d)``.
+
+**Speed structure.** The music path (the encoder included) depends only on the conditions and the drop
+masks: :meth:`LatentDenoiser.encode_conditions` computes it once into a :class:`MusicCache` and
+:meth:`LatentDenoiser.denoise` runs the time embedding and the 9-layer transformer per step (every token
+attends to every other one, so nothing after the music path can be cached). In eval mode the rows that
+drop both music and genre (identical for every window of one length) are encoded once.
+:class:`LatentDenoiserAdapter` is the denoiser protocol of :mod:`choreocam.diffusion.loop`, with
+conditions ``{"music": (B, T, music_dim), "genre": (B,) int64}`` (genre optional).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from choreocam.core.errors import ConfigError, FormatError
+
+__all__ = [
+    "LATENT_DENOISER_PRESETS",
+    "LatentDenoiser",
+    "LatentDenoiserAdapter",
+    "LatentDenoiserConfig",
+    "MusicCache",
+    "latent_denoiser_flops",
+    "latent_denoiser_preset",
+    "sinusoidal_positions",
+    "timestep_embedding_cos_sin",
+]
+
+
+@dataclass(frozen=True)
+class LatentDenoiserConfig:
+    """Everything that defines a latent denoiser; saved in every checkpoint (:meth:`to_dict`).
+
+    The defaults are the ``paper`` preset with 4800-d Jukebox features and the 4 ChoreoSpectrum3D genres.
+    """
+
+    d_model: int = 256
+    """Width d; equal to the Dance VAE's latent token width."""
+    n_latent_tokens: int = 1
+    """Latent tokens L (the Dance VAE's ``n_latent_tokens``)."""
+    n_layers: int = 9
+    """Transformer encoder layers of the main stack."""
+    n_heads: int = 4
+    """Heads of the main stack (must divide ``d_model``)."""
+    ffn_dim: int = 1024
+    """FFN width of the main stack."""
+    dropout: float = 0.1
+    """Dropout everywhere."""
+    music_dim: int = 4800
+    """Music feature width per frame (Jukebox 4800; 35 / 438 for the librosa features)."""
+    n_genres: int = 4
+    """Genre one-hot width G (0: no genre condition). Only with ``music_encoder``."""
+    music_encoder: bool = True
+    """The paper's music encoder path (True) or the release's ReLU + Linear (False)."""
+    music_encoder_dim: int = 512
+    """Width of the music encoder."""
+    n_music_encoder_layers: int = 2
+    """Pre-norm layers of the music encoder."""
+    music_encoder_heads: int = 8
+    """Heads of the music encoder."""
+    music_encoder_ffn_dim: int = 1024
+    """FFN width of the music encoder."""
+    time_embed_dim: int = 4800
+    """Width of the sinusoidal timestep embedding (the release ties it to its music width, 4800)."""
+    cfg_null: bool = True
+    """Learned null embeddings for classifier-free guidance (always with ``music_encoder``)."""
+    max_positions: int = 5000
+    """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
+    layer_norm_eps: float = 1e-5
+    """Epsilon of every LayerNorm."""
+
+    def __post_init__(self) -> None:
+        positive = ("d_model", "n_latent_tokens", "n_layers", "n_heads", "ffn_dim", "music_dim", "music_encoder_dim",
+                    "n_music_encoder_layers", "music_encoder_heads", "music_encoder_ffn_dim", "time_embed_dim",
+                    "max_positions")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"LatentDenoiserConfig.{name} must be a positive integer, got {value!r}")
+        if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
+            raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
+        for flag in ("music_encoder", "cfg_null"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
+        if self.n_genres and not self.music_encoder:
+            raise ConfigError("LatentDenoiserConfig: the genre condition needs the music encoder (music_encoder=True)")
+        if self.music_encoder and not self.cfg_null:
+            raise ConfigError("LatentDenoiserConfig: the music encoder path always has its null embeddings "
+                              "(cfg_null=True)")
+        if self.d_model % self.n_heads:
+            raise ConfigError(f"LatentDenoiserConfig: n_heads={self.n_heads} does not divide d_model={self.d_model}")
+        if self.music_encoder_dim % self.music_encoder_heads:
+            raise ConfigError(f"LatentDenoiserConfig: music_encoder_heads={self.music_encoder_heads} does not divide "
+                              f"music_encoder_dim={self.music_encoder_dim}")
+        for name in ("d_model", "music_encoder_dim", "time_embed_dim"):
+            if getattr(self, name) % 2:
+                raise ConfigError(f"LatentDenoiserConfig.{name} must be even (sin/cos pairs), "
+                                  f"got {getattr(self, name)}")
+        if not (isinstance(self.dropout, int | float) and not isinstance(self.dropout, bool)
+                and 0.0 <= self.dropout < 1.0):
+            raise ConfigError(f"LatentDenoiserConfig.dropout must be in [0, 1), got {self.dropout!r}")
+        eps = self.layer_norm_eps
+        if not (isinstance(eps, int | float) and not isinstance(eps, bool) and math.isfinite(eps) and eps > 0):
+            raise ConfigError(f"LatentDenoiserConfig.layer_norm_eps must be a positive finite number, got {eps!r}")
+
+    @property
+    def latent_shape(self) -> tuple[int, int]:
+        """``(L, d_model)``."""
+        return (self.n_latent_tokens, self.d_model)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict of every field."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "config") -> LatentDenoiserConfig:
+        """Rebuild :meth:`to_dict` output; missing fields take their defaults.
+
+        Raises:
+            FormatError: not a mapping, or unknown fields.
+            ConfigError: a value out of range.
+        """
+        if not isinstance(data, Mapping):
+            raise FormatError(f"{source}: the latent denoiser config must be a JSON object, got {type(data).__name__}")
+        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise FormatError(f"{source}: unknown LatentDenoiserConfig fields {unknown}; written by a newer version?")
+        return cls(**dict(data))
+
+
+#: Named architectures. ``paper``: spec §5.2 main stack with the paper's music encoder and 4-genre one-hot
+#: (Jukebox features). ``release``: the release's path (ReLU + Linear(4800 → 256), no genre, no null embeddings):
+#: 9 631 744 parameters. ``tiny``: d 32, 2 layers, music encoder 32-d × 1 layer, for CPU tests (music_dim 16).
+LATENT_DENOISER_PRESETS: Mapping[str, LatentDenoiserConfig] = {
+    "paper": LatentDenoiserConfig(),
+    "release": LatentDenoiserConfig(n_genres=0, music_encoder=False, cfg_null=False),
+    "tiny": LatentDenoiserConfig(d_model=32, n_layers=2, n_heads=2, ffn_dim=64, music_dim=16, music_encoder_dim=32,
+                                 n_music_encoder_layers=1, music_encoder_heads=2, music_encoder_ffn_dim=64,
+                                 time_embed_dim=32),
+}
+
+
+def latent_denoiser_preset(name: str, **overrides: Any) -> LatentDenoiserConfig:
+    """A named architecture (:data:`LATENT_DENOISER_PRESETS`) with fields replaced by ``overrides``
+    (e.g. ``music_dim=35``, ``n_latent_tokens=4``).
+
+    Raises:
+        ConfigError: unknown preset or field, or a value out of range.
+    """
+    if name not in LATENT_DENOISER_PRESETS:
+        raise ConfigError(f"unknown latent denoiser preset {name!r}; expected one of "
+                          f"{', '.join(LATENT_DENOISER_PRESETS)}")
+    bad = sorted(set(overrides) - {f.name for f in dataclasses.fields(LatentDenoiserConfig)})
+    if bad:
+        raise ConfigError(f"latent_denoiser_preset: unknown LatentDenoiserConfig fields {bad}")
+    return dataclasses.replace(LATENT_DENOISER_PRESETS[name], **overrides)
+
+
+# -- building blocks ---------------------------------------------------------------------------------
+def timestep_embedding_cos_sin(t: Tensor, dim: int, *, base: float = 10000.0) -> Tensor:
+    """(B,) timesteps → (B, dim): [cos(t·ω_k), sin(t·ω_k)], ω_k = exp(−ln(base)·k/(dim/2)), k < dim/2.
+
+    diffusers' ``Timesteps(dim, flip_sin_to_cos=True, downscale_freq_shift=0)`` (EnchantDance's). Float32.
+    """
+    if dim % 2 or dim < 2:
+        raise ConfigError(f"timestep_embedding_cos_sin: dim must be even and positive, got {dim}")
+    half = dim // 2
+    exponent = -math.log(base) * torch.arange(half, device=t.device, dtype=torch.float32) / half  # diffusers' order
+    arg = t.to(torch.float32)[:, None] * torch.exp(exponent)[None, :]
+    return torch.cat([arg.cos(), arg.sin()], dim=-1)
+
+
+def sinusoidal_positions(n: int, dim: int, *, base: float = 10000.0, device: torch.device | None = None) -> Tensor:
+    """(n, dim) fixed positions: sin on even channels, cos on odd ones, frequency base^(−2i/dim) (Vaswani et al.)."""
+    if dim % 2:
+        raise ConfigError(f"sinusoidal_positions: dim must be even, got {dim}")
+    pos = torch.arange(n, dtype=torch.float64, device=device)[:, None]
+    freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float64, device=device) * (-math.log(base) / dim))
+    table = torch.zeros(n, dim, dtype=torch.float64, device=device)
+    table[:, 0::2] = torch.sin(pos * freq)
+    table[:, 1::2] = torch.cos(pos * freq)
+    return table.to(torch.float32)
+
+
+@dataclass(frozen=True)
+class MusicCache:
+    """What :meth:`LatentDenoiser.denoise` needs of the conditions: the music tokens with their positions.
+
+    Attributes:
+        tokens: ``(N, T, d)`` music tokens, positions ``L + 1 … L + T`` already added (before dropout).
+        keep_music, keep_genre: ``(N,)`` bool, which rows used the real music / genre.
+    """
+
+    tokens: Tensor
+    keep_music: Tensor
+    keep_genre: Tensor
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.tokens.shape[0])
+
+    def index_select(self, index: Tensor) -> MusicCache:
+        """The cache of the rows ``index``."""
+        i = index.to(self.tokens.device)
+        return MusicCache(self.tokens.index_select(0, i), self.keep_music.index_select(0, i),
+                          self.keep_genre.index_select(0, i))
+
+
+class LatentDenoiser(nn.Module):
+    """ε-predicting latent denoiser (module docstring).
+
+    Args:
+        config: the architecture; kept as ``self.config``.
+    """
+
+    def __init__(self, config: LatentDenoiserConfig) -> None:
+        super().__init__()
+        if not isinstance(config, LatentDenoiserConfig):
+            raise ConfigError(f"LatentDenoiser needs a LatentDenoiserConfig, got {type(config).__name__}")
+        self.config = c = config
+        d, eps = c.d_model, c.layer_norm_eps
+        self.time_mlp = nn.Sequential(nn.Linear(c.time_embed_dim, d), nn.SiLU(), nn.Linear(d, d))
+        if c.music_encoder:
+            e = c.music_encoder_dim
+            self.music_in = nn.Linear(c.music_dim + c.n_genres, e)
+            self.music_layers = nn.ModuleList(
+                nn.TransformerEncoderLayer(e, c.music_encoder_heads, c.music_encoder_ffn_dim, c.dropout,
+                                           activation="gelu", layer_norm_eps=eps, batch_first=True, norm_first=True)
+                for _ in range(c.n_music_encoder_layers))
+            self.music_out = nn.Linear(e, d)
+            self.null_music = nn.Parameter(torch.randn(e))
+            self.null_genre = nn.Parameter(torch.randn(e)) if c.n_genres else None
+        else:
+            self.music_proj = nn.Linear(c.music_dim, d)
+            self.null_music = nn.Parameter(torch.randn(d)) if c.cfg_null else None
+            self.null_genre = None
+        self.dropout = nn.Dropout(c.dropout)
+        self.layers = nn.ModuleList(
+            nn.TransformerEncoderLayer(d, c.n_heads, c.ffn_dim, c.dropout, activation="gelu", layer_norm_eps=eps,
+                                       batch_first=True, norm_first=False)
+            for _ in range(c.n_layers))
+        self.register_buffer("positions", sinusoidal_positions(c.max_positions, d), persistent=False)
+        if c.music_encoder:
+            self.register_buffer("music_positions", sinusoidal_positions(c.max_positions, c.music_encoder_dim),
+                                 persistent=False)
+
+    # -- validation ----------------------------------------------------------------------------------
+    @property
+    def has_genre(self) -> bool:
+        return self.config.n_genres > 0
+
+    def _check_music(self, music: Tensor) -> None:
+        c = self.config
+        if not isinstance(music, Tensor) or music.ndim != 3 or music.shape[2] != c.music_dim or music.shape[1] < 1:
+            shape = tuple(music.shape) if isinstance(music, Tensor) else type(music).__name__
+            raise ConfigError(f"LatentDenoiser: music must have shape (B, T, {c.music_dim}) with T >= 1, got {shape}")
+        if not music.is_floating_point():
+            raise ConfigError(f"LatentDenoiser: music must be floating point, got {music.dtype}")
+
+    def _check_genre(self, genre: Tensor | None, batch: int) -> Tensor | None:
+        if genre is None:
+            return None
+        if not self.has_genre:
+            raise ConfigError("LatentDenoiser: this model has no genre condition (n_genres=0); pass genre=None")
+        if not isinstance(genre, Tensor) or tuple(genre.shape) != (batch,) or genre.is_floating_point() \
+                or genre.dtype == torch.bool:
+            shape = tuple(genre.shape) if isinstance(genre, Tensor) else type(genre).__name__
+            raise ConfigError(f"LatentDenoiser: genre must be a ({batch},) integer tensor, got {shape}")
+        if bool((genre >= self.config.n_genres).any()):
+            raise ConfigError(f"LatentDenoiser: genre indices must be < n_genres={self.config.n_genres} "
+                              f"(negative = unknown), got {genre.tolist()}")
+        return genre.long()
+
+    @staticmethod
+    def _keep(keep: Tensor | None, rows: int, name: str, device: torch.device) -> Tensor:
+        if keep is None:
+            return torch.ones(rows, dtype=torch.bool, device=device)
+        if not isinstance(keep, Tensor) or tuple(keep.shape) != (rows,):
+            shape = tuple(keep.shape) if isinstance(keep, Tensor) else type(keep).__name__
+            raise ConfigError(f"LatentDenoiser: {name} must be a ({rows},) bool tensor, got {shape}")
+        return keep.to(device=device, dtype=torch.bool)
+
+    def _positions(self, start: int, n: int, dim: int, table: Tensor) -> Tensor:
+        if start + n <= table.shape[0]:
+            return table[start:start + n]
+        return sinusoidal_positions(start + n, dim, device=table.device)[start:]
+
+    # -- conditions ----------------------------------------------------------------------------------
+    def _encoder_input(self, music: Tensor, genre: Tensor | None, keep_music: Tensor, keep_genre: Tensor,
+                       window: Tensor) -> Tensor:
+        """(N, T, e) music encoder input rows: W_m·m (or null) + W_g·onehot (or null) + b."""
+        c = self.config
+        w, b = self.music_in.weight, self.music_in.bias
+        hm = F.linear(music, w[:, : c.music_dim]).index_select(0, window)  # each window projected once
+        assert self.null_music is not None  # noqa: S101 - the encoder path always has it
+        h = torch.where(keep_music[:, None, None], hm, self.null_music.to(hm.dtype)) + b.to(hm.dtype)
+        if self.has_genre:
+            assert self.null_genre is not None  # noqa: S101
+            if genre is None:
+                g_rows = torch.full_like(keep_genre, -1, dtype=torch.long)
+            else:
+                g_rows = genre.index_select(0, window)
+            known = keep_genre & (g_rows >= 0)
+            cols = w[:, c.music_dim:].t()  # (G, e): W_g·onehot(g) is column g
+            hg = torch.where(known[:, None], cols.index_select(0, g_rows.clamp(min=0)), self.null_genre.to(h.dtype))
+            h = h + hg[:, None, :].to(h.dtype)
+        return h
+
+    def _run_encoder(self, h: Tensor) -> Tensor:
+        c = self.config
+        n = h.shape[1]
+        y = h + self._positions(0, n, c.music_encoder_dim, self.music_positions).to(h.dtype)
+        for layer in self.music_layers:
+            y = layer(y)
+        return self.music_out(y)
+
+    def encode_conditions(self, music: Tensor, genre: Tensor | None = None, keep_music: Tensor | None = None,
+                          keep_genre: Tensor | None = None) -> MusicCache:
+        """The music tokens of ``N = K·B`` rows (``K`` branch-major copies of ``B`` windows).
+
+        Args:
+            music: ``(B, T, music_dim)`` features, each window once.
+            genre: ``(B,)`` int64 genre indices (negative: unknown → null genre), or None (null genre everywhere).
+            keep_music, keep_genre: ``(N,)`` bool, False where the condition is replaced by its null embedding;
+                ``None`` keeps every row (``N = B``). A mask's length must be a multiple of B.
+
+        Raises:
+            ConfigError: wrong shapes, a genre out of range, or dropping a condition on a model without nulls.
+        """
+        c = self.config
+        self._check_music(music)
+        b, n, dev = music.shape[0], music.shape[1], music.device
+        genre = self._check_genre(genre, b)
+        rows = b
+        for name, keep in (("keep_music", keep_music), ("keep_genre", keep_genre)):
+            if keep is not None:
+                if not isinstance(keep, Tensor) or keep.ndim != 1 or keep.shape[0] == 0 or keep.shape[0] % b:
+                    shape = tuple(keep.shape) if isinstance(keep, Tensor) else type(keep).__name__
+                    raise ConfigError(f"LatentDenoiser: {name} must be a (K·{b},) bool tensor, got {shape}")
+                rows = keep.shape[0]
+        km = self._keep(keep_music, rows, "keep_music", dev)
+        kg = self._keep(keep_genre, rows, "keep_genre", dev)
+        window = torch.arange(rows, device=dev) % b
+        masked = keep_music is not None or keep_genre is not None  # (no data-dependent checks otherwise: meta)
+        if not c.music_encoder:
+            if self.null_music is None and masked and not bool(km.all()):
+                raise ConfigError("LatentDenoiser: this model has no null embeddings (cfg_null=False); it cannot drop "
+                                  "the music")
+            tokens = self.music_proj(F.relu(music)).index_select(0, window)
+            if self.null_music is not None:
+                tokens = torch.where(km[:, None, None], tokens, self.null_music.to(tokens.dtype))
+        else:
+            h = self._encoder_input(music, genre, km, kg, window)
+            no_genre = ~kg if genre is None else (~kg | (genre.index_select(0, window) < 0))
+            both_null = ~km & (no_genre if self.has_genre else torch.ones_like(km))
+            if self.training or not masked or not bool(both_null.any()) or int(both_null.sum()) == 1:
+                tokens = self._run_encoder(h)
+            else:  # the unconditional rows are all equal: encode one of them
+                rest = (~both_null).nonzero().squeeze(-1)
+                first = both_null.nonzero()[:1].squeeze(-1)
+                enc = self._run_encoder(torch.cat([h.index_select(0, rest), h.index_select(0, first)]))
+                order = torch.full((rows,), rest.shape[0], dtype=torch.long, device=dev)
+                order[rest] = torch.arange(rest.shape[0], device=dev)
+                tokens = enc.index_select(0, order)
+        pos = self._positions(c.n_latent_tokens + 1, n, c.d_model, self.positions).to(tokens.dtype)
+        return MusicCache(tokens=tokens + pos, keep_music=km, keep_genre=kg)
+
+    # -- denoising -----------------------------------------------------------------------------------
+    def denoise(self, z_t: Tensor, t: Tensor | int, cache: MusicCache) -> Tensor:
+        """Predicted noise ε̂ ``(N, L, d)`` of the noisy latents given the music cache.
+
+        Args:
+            z_t: ``(N, L, d)`` noisy latents.
+            t: ``(N,)`` or scalar integer timesteps (0-based), or an int.
+            cache: :meth:`encode_conditions` of the same N rows.
+
+        Raises:
+            ConfigError: wrong shapes.
+        """
+        c = self.config
+        n_rows = cache.batch_size
+        if not isinstance(z_t, Tensor) or tuple(z_t.shape) != (n_rows, *c.latent_shape):
+            shape = tuple(z_t.shape) if isinstance(z_t, Tensor) else type(z_t).__name__
+            raise ConfigError(f"LatentDenoiser: z_t must have shape ({n_rows}, {c.n_latent_tokens}, {c.d_model}), "
+                              f"got {shape}")
+        t = torch.as_tensor(t, device=z_t.device)
+        if t.ndim == 0:
+            t = t.expand(n_rows)
+        if tuple(t.shape) != (n_rows,):
+            raise ConfigError(f"LatentDenoiser: t must be a scalar or have shape ({n_rows},), got {tuple(t.shape)}")
+        time = self.time_mlp(timestep_embedding_cos_sin(t, c.time_embed_dim).to(z_t.dtype))[:, None, :]
+        head = torch.cat([z_t, time], dim=1) + self._positions(0, c.n_latent_tokens + 1, c.d_model,
+                                                                self.positions).to(z_t.dtype)
+        x = self.dropout(torch.cat([head, cache.tokens.to(z_t.dtype)], dim=1))
+        for layer in self.layers:
+            x = layer(x)
+        return x[:, : c.n_latent_tokens]
+
+    def forward(self, z_t: Tensor, t: Tensor | int, music: Tensor, genre: Tensor | None = None,
+                keep_music: Tensor | None = None, keep_genre: Tensor | None = None) -> Tensor:
+        """``denoise(z_t, t, encode_conditions(music, genre, keep_music, keep_genre))`` → ε̂ ``(B, L, d)``."""
+        return self.denoise(z_t, t, self.encode_conditions(music, genre, keep_music, keep_genre))
+
+
+class LatentDenoiserAdapter:
+    """A :class:`LatentDenoiser` as the denoiser protocol of :mod:`choreocam.diffusion.loop`.
+
+    ``conditions`` holds ``music_key: (B, T, music_dim)`` and optionally ``genre_key: (B,)`` int64; ``keep``
+    one ``(K·B,)`` mask per given condition (branch-major). Without a genre condition every row gets the
+    null genre. ``adapter(z_t, t, cache)`` is :meth:`LatentDenoiser.denoise` on the K·B rows.
+
+    Args:
+        model: the denoiser (eval mode for sampling).
+        music_key, genre_key: the condition names.
+    """
+
+    def __init__(self, model: LatentDenoiser, *, music_key: str = "music", genre_key: str = "genre") -> None:
+        if not isinstance(model, LatentDenoiser):
+            raise ConfigError(f"LatentDenoiserAdapter needs a LatentDenoiser, got {type(model).__name__}")
+        if music_key == genre_key:
+            raise ConfigError(f"LatentDenoiserAdapter: music_key and genre_key must differ, both are {music_key!r}")
+        self.model, self.music_key, self.genre_key = model, music_key, genre_key
+
+    def encode(self, conditions: Mapping[str, Tensor], keep: Mapping[str, Tensor]) -> MusicCache:
+        """The cache of every branch row.
+
+        Raises:
+            ConfigError: the music is missing, an unknown condition is given, a mask is missing, or shapes are wrong.
+        """
+        allowed = {self.music_key, self.genre_key}
+        extra = sorted(set(conditions) - allowed)
+        if self.music_key not in conditions or extra:
+            raise ConfigError(f"LatentDenoiserAdapter.encode: conditions must hold {self.music_key!r} and optionally "
+                              f"{self.genre_key!r}, got {sorted(conditions)}")
+        missing = sorted(set(conditions) - set(keep))
+        if missing:
+            raise ConfigError(f"LatentDenoiserAdapter.encode: keep lacks masks for {missing}")
+        genre = conditions.get(self.genre_key)
+        km = keep[self.music_key]
+        kg = keep.get(self.genre_key, torch.zeros_like(km, dtype=torch.bool))
+        return self.model.encode_conditions(conditions[self.music_key], genre, km, kg)
+
+    def __call__(self, z_t: Tensor, t: Tensor, cache: MusicCache) -> Tensor:
+        """ε̂ of every row, ``(K·B, L, d)``."""
+        return self.model.denoise(z_t, t, cache)
+
+
+def latent_denoiser_flops(config: LatentDenoiserConfig, n_frames: int) -> dict[str, int]:
+    """FLOPs of one ``n_frames``-window at batch 1: ``{"encode", "denoise", "forward"}`` (meta device).
+
+    ``encode`` is the music path (once per sample), ``denoise`` one step, ``forward`` their sum.
+
+    Raises:
+        ConfigError: not a config or a bad frame count.
+    """
+    from torch.utils.flop_counter import FlopCounterMode
+
+    if not isinstance(config, LatentDenoiserConfig):
+        raise ConfigError(f"latent_denoiser_flops needs a LatentDenoiserConfig, got {type(config).__name__}")
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
+        raise ConfigError(f"latent_denoiser_flops: n_frames must be a positive integer, got {n_frames!r}")
+    with torch.device("meta"):
+        model = LatentDenoiser(config).eval()  # grad mode on: PyTorch's fused path (not counted) stays off
+        music = torch.zeros(1, n_frames, config.music_dim)
+        z = torch.zeros(1, *config.latent_shape)
+        with FlopCounterMode(display=False) as enc:
+            cache = model.encode_conditions(music)  # the null genre costs what a real one does
+        with FlopCounterMode(display=False) as den:
+            model.denoise(z, torch.zeros(1, dtype=torch.long), cache)
+    e, d = int(enc.get_total_flops()), int(den.get_total_flops())
+    return {"encode": e, "denoise": d, "forward": e + d}

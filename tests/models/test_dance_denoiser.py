@@ -1,0 +1,169 @@
+"""EnchantDance's latent denoiser: release parity, the paper's music encoder and genre, nulls, caching, errors."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from choreocam.core.errors import ConfigError, FormatError
+from choreocam.diffusion import ClassifierFreeGuidance, DDIMSampler, NoiseSchedule, sample
+from choreocam.models.dance_denoiser import (
+    LatentDenoiser,
+    LatentDenoiserAdapter,
+    LatentDenoiserConfig,
+    latent_denoiser_flops,
+    latent_denoiser_preset,
+    sinusoidal_positions,
+    timestep_embedding_cos_sin,
+)
+
+
+def _count(config: LatentDenoiserConfig) -> int:
+    with torch.device("meta"):
+        return sum(p.numel() for p in LatentDenoiser(config).parameters())
+
+
+def test_parameter_counts():
+    assert _count(latent_denoiser_preset("release")) == 9_631_744  # spec §9.1
+    # paper = release − Linear(4800→256) + Linear(4804→512) + 2 pre-norm layers + Linear(512→256) + 2 nulls
+    assert _count(latent_denoiser_preset("paper")) == (9_631_744 - 1_229_056 + 4804 * 512 + 512 + 4_205_568
+                                                       + 131_328 + 2 * 512)
+
+
+def test_flops_of_the_release_match_the_spec():
+    f200 = latent_denoiser_flops(latent_denoiser_preset("release"), 200)
+    f240 = latent_denoiser_flops(latent_denoiser_preset("release"), 240)
+    assert round(f200["forward"] / 1e9, 2) == 3.73 and round(f240["forward"] / 1e9, 2) == 4.56  # spec §9.2
+    assert f200["encode"] == 2 * 200 * 4800 * 256  # the music projection
+
+
+def test_timestep_embedding_is_diffusers_flipped():
+    from diffusers.models.embeddings import get_timestep_embedding
+
+    t = torch.tensor([0, 1, 17, 999])
+    ours = timestep_embedding_cos_sin(t, 4800)
+    ref = get_timestep_embedding(t, 4800, flip_sin_to_cos=True, downscale_freq_shift=0)
+    torch.testing.assert_close(ours, ref)
+    assert torch.equal(ours[0, :2400], torch.ones(2400))
+    pos = sinusoidal_positions(3, 4)
+    one, hundredth = torch.tensor(1.0), torch.tensor(0.01)  # position 1, frequencies 1 and 10000^(-2/4)
+    torch.testing.assert_close(pos[1], torch.stack([one.sin(), one.cos(), hundredth.sin(), hundredth.cos()]))
+
+
+def test_config_round_trip_and_errors():
+    cfg = latent_denoiser_preset("paper", music_dim=35)
+    assert LatentDenoiserConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(FormatError, match="unknown LatentDenoiserConfig fields"):
+        LatentDenoiserConfig.from_dict({"width": 3})
+    with pytest.raises(ConfigError, match="needs the music encoder"):
+        LatentDenoiserConfig(music_encoder=False)  # 4 genres need the encoder path
+    with pytest.raises(ConfigError, match="cfg_null=True"):
+        LatentDenoiserConfig(cfg_null=False)
+    with pytest.raises(ConfigError, match="does not divide"):
+        LatentDenoiserConfig(music_encoder_heads=7)
+    with pytest.raises(ConfigError, match="unknown latent denoiser preset"):
+        latent_denoiser_preset("big")
+
+
+@pytest.fixture
+def model() -> LatentDenoiser:
+    torch.manual_seed(3)
+    return LatentDenoiser(latent_denoiser_preset("tiny")).eval()
+
+
+def _inputs(b: int = 3, t: int = 12, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randn(b, 1, 32, generator=g), torch.randint(0, 1000, (b,), generator=g),
+            torch.randn(b, t, 16, generator=g))
+
+
+def test_the_music_encoder_is_in_the_path_and_chained(model):
+    z, t, music = _inputs()
+    genre = torch.tensor([0, 3, 1])
+    cache = model.encode_conditions(music, genre)
+    c = model.config
+    w = model.music_in.weight
+    h = F.linear(torch.cat([music, F.one_hot(genre, 4).float()[:, None].expand(-1, 12, -1)], -1), w,
+                 model.music_in.bias)  # the paper: genre one-hot concatenated to every frame
+    h = h + sinusoidal_positions(12, c.music_encoder_dim)
+    for layer in model.music_layers:
+        h = layer(h)
+    expected = model.music_out(h) + sinusoidal_positions(14, 32)[2:]
+    torch.testing.assert_close(cache.tokens, expected, atol=1e-5, rtol=1e-5)
+    eps = model.denoise(z, t, cache)
+    assert eps.shape == (3, 1, 32)
+    music2 = music.clone()
+    music2[1] += 1.0
+    assert not torch.allclose(model(z, t, music2, genre)[1], eps[1])
+    torch.testing.assert_close(model(z, t, music2, genre)[0], eps[0])
+
+
+def test_null_rows_and_genre_unknown(model):
+    z, t, music = _inputs()
+    genre = torch.tensor([0, 3, -1])
+    keep_m = torch.tensor([True, False, False])
+    keep_g = torch.tensor([False, True, False])
+    eps = model(z, t, music, genre, keep_m, keep_g)
+    other_music = torch.randn(3, 12, 16)
+    # dropped music: the music content does not matter; dropped or unknown genre: the genre does not matter
+    eps2 = model(z, t, other_music, torch.tensor([2, 3, 1]), keep_m, keep_g)
+    torch.testing.assert_close(eps[1:], eps2[1:])
+    torch.testing.assert_close(model(z, t, music, torch.tensor([1, 3, 2]), keep_m, keep_g)[0], eps[0])
+    torch.testing.assert_close(model(z, t, music, None, keep_m, keep_g)[0], eps[0])
+    # unknown genre (−1) = dropped genre
+    torch.testing.assert_close(model(z, t, music, genre)[2], model(z, t, music, genre, None,
+                                                                    torch.tensor([True, True, False]))[2])
+
+
+def test_cached_branches_equal_separate_forwards(model):
+    z, t, music = _inputs(b=2)
+    genre = torch.tensor([1, 2])
+    ones, zeros = torch.ones(2, dtype=torch.bool), torch.zeros(2, dtype=torch.bool)
+    cache = model.encode_conditions(music, genre, torch.cat([zeros, ones]), torch.cat([zeros, ones]))
+    both = model.denoise(torch.cat([z, z]), torch.cat([t, t]), cache)
+    torch.testing.assert_close(both[2:], model(z, t, music, genre), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(both[:2], model(z, t, music, genre, zeros, zeros), atol=1e-5, rtol=1e-5)
+    assert torch.equal(cache.tokens[0], cache.tokens[1])  # the unconditional rows are one encoding
+    adapter = LatentDenoiserAdapter(model)
+    sampler = DDIMSampler(NoiseSchedule.scaled_linear(), prediction="eps", clip_sample=None, spacing="leading",
+                          steps_offset=1, set_alpha_to_one=False)
+    sampler.set_timesteps(4)
+    cfg = ClassifierFreeGuidance(("music", "genre"), scale=2.5)
+    kw = dict(generator=None, conditions={"music": music, "genre": genre}, guidance=cfg, x_T=z)
+    with torch.no_grad():
+        a = sample(adapter, sampler, (2, 1, 32), **kw)
+        b = sample(adapter, sampler, (2, 1, 32), condition_cache=False, batch_branches=False, **kw)
+    torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+def test_release_path_relu_and_no_nulls():
+    torch.manual_seed(4)
+    cfg = latent_denoiser_preset("release", music_dim=16, d_model=32, n_layers=1, n_heads=2, ffn_dim=64,
+                                 time_embed_dim=16)
+    m = LatentDenoiser(cfg).eval()
+    z, t, music = _inputs(b=2)
+    torch.testing.assert_close(m(z, t, music), m(z, t, music.clamp(min=0)))  # ReLU on the raw features
+    with pytest.raises(ConfigError, match="no null embeddings"):
+        m(z, t, music, None, torch.tensor([True, False]))
+    with pytest.raises(ConfigError, match="no genre condition"):
+        m(z, t, music, torch.tensor([0, 1]))
+
+
+def test_bad_inputs(model):
+    z, t, music = _inputs()
+    with pytest.raises(ConfigError, match=r"music must have shape \(B, T, 16\)"):
+        model(z, t, music[..., :8])
+    with pytest.raises(ConfigError, match="genre indices must be < n_genres=4"):
+        model(z, t, music, torch.tensor([0, 4, 1]))
+    with pytest.raises(ConfigError, match="genre must be a"):
+        model(z, t, music, torch.tensor([0.0, 1.0, 2.0]))
+    with pytest.raises(ConfigError, match="z_t must have shape"):
+        model(z[:, :, :8], t, music)
+    with pytest.raises(ConfigError, match="keep_music must be"):
+        model(z, t, music, None, torch.ones(4, dtype=torch.bool))
+    adapter = LatentDenoiserAdapter(model)
+    with pytest.raises(ConfigError, match="keep lacks masks"):
+        adapter.encode({"music": music}, {})
+    with pytest.raises(ConfigError, match="conditions must hold"):
+        adapter.encode({"music": music, "dance": music}, {"music": torch.ones(3, dtype=torch.bool)})

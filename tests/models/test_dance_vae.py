@@ -1,0 +1,141 @@
+"""The Dance VAE (spec dance.md §5.1): parameter parity with the release, skip stacks, masks, shapes, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from choreocam.core.errors import ConfigError, FormatError
+from choreocam.models.dance_vae import (
+    DanceVAE,
+    DanceVAEConfig,
+    dance_vae_flops,
+    dance_vae_preset,
+    frame_mask,
+)
+
+
+def _count(config: DanceVAEConfig) -> int:
+    with torch.device("meta"):
+        return sum(p.numel() for p in DanceVAE(config).parameters())
+
+
+def test_parameter_count_of_the_release_and_of_the_paper_vector():
+    assert _count(dance_vae_preset("paper", input_dim=216)) == 18_008_024  # spec §9.1, the release
+    # the paper's 219-d vector adds 3 input columns and 3 output rows: 3·256 + 3·256 + 3
+    assert _count(dance_vae_preset("paper")) == 18_008_024 + 3 * 256 + 3 * 257
+
+
+def test_flops_match_the_spec():
+    f200 = dance_vae_flops(dance_vae_preset("paper", input_dim=216), 200)
+    f240 = dance_vae_flops(dance_vae_preset("paper", input_dim=216), 240)
+    assert round(f200.encode / 1e9, 2) == 3.47 and round(f200.decode / 1e9, 2) == 3.91  # spec §9.2
+    assert round(f240.encode / 1e9, 2) == 4.25 and round(f240.decode / 1e9, 2) == 4.78
+    with pytest.raises(ConfigError, match="n_frames"):
+        dance_vae_flops(dance_vae_preset("paper"), 499)
+
+
+def test_skip_stack_layout_and_xavier_init():
+    torch.manual_seed(0)
+    vae = DanceVAE(dance_vae_preset("paper"))
+    for stack in (vae.encoder, vae.decoder):
+        assert len(stack.input_blocks) == 4 and len(stack.output_blocks) == 4 and len(stack.skip_linears) == 4
+        w = stack.skip_linears[0].weight.detach()  # Xavier-uniform: bound sqrt(6 / (fan_in + fan_out)) = sqrt(6 / 768)
+        assert float(w.abs().max()) <= (6 / 768) ** 0.5 + 1e-6 and float(w.abs().max()) > 0.8 * (6 / 768) ** 0.5
+    assert isinstance(vae.encoder.middle_block, torch.nn.TransformerEncoderLayer)
+    assert not vae.encoder.middle_block.norm_first  # post-norm
+    assert vae.latent_positions is None
+    # the input Linear keeps PyTorch's default init: U(±1/sqrt(fan_in))
+    assert float(vae.input_proj.weight.detach().abs().max()) <= 1 / 219**0.5
+
+
+def test_config_round_trip_and_errors():
+    cfg = dance_vae_preset("paper", n_latent_tokens=4)
+    assert DanceVAEConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(FormatError, match="unknown DanceVAEConfig fields"):
+        DanceVAEConfig.from_dict({**cfg.to_dict(), "depth": 3})
+    with pytest.raises(FormatError, match="JSON object"):
+        DanceVAEConfig.from_dict([1, 2])
+    with pytest.raises(ConfigError, match="n_layers must be odd"):
+        DanceVAEConfig(n_layers=8)
+    with pytest.raises(ConfigError, match="does not divide"):
+        DanceVAEConfig(n_heads=3)
+    with pytest.raises(ConfigError, match="dropout"):
+        DanceVAEConfig(dropout=1.0)
+    with pytest.raises(ConfigError, match="unknown Dance VAE preset"):
+        dance_vae_preset("huge")
+    with pytest.raises(ConfigError, match="unknown DanceVAEConfig fields"):
+        dance_vae_preset("tiny", width=3)
+
+
+@pytest.fixture
+def vae() -> DanceVAE:
+    torch.manual_seed(1)
+    return DanceVAE(dance_vae_preset("tiny")).eval()
+
+
+def test_shapes_and_reparameterisation(vae):
+    x = torch.randn(3, 40, 219)
+    mu, logvar = vae.encode(x)
+    assert mu.shape == logvar.shape == (3, 1, 32)
+    g = torch.Generator().manual_seed(5)
+    z1 = vae.sample(mu, logvar, generator=g)
+    z2 = vae.sample(mu, logvar, generator=torch.Generator().manual_seed(5))
+    assert torch.equal(z1, z2)
+    eps = torch.randn(mu.shape, generator=torch.Generator().manual_seed(5))
+    torch.testing.assert_close(z1, mu + torch.exp(0.5 * logvar) * eps)
+    assert vae.decode(z1, 55).shape == (3, 55, 219)
+    x_hat, *_ = vae(x)
+    assert x_hat.shape == x.shape
+
+
+def test_several_latent_tokens_are_ordered():
+    torch.manual_seed(2)
+    vae = DanceVAE(dance_vae_preset("tiny", n_latent_tokens=3)).eval()
+    mu, logvar = vae.encode(torch.randn(2, 30, 219))
+    assert mu.shape == (2, 3, 32) and vae.latent_positions is not None
+    swapped = mu[:, [1, 0, 2]]
+    assert not torch.allclose(vae.decode(mu, 30), vae.decode(swapped, 30))  # the latent tokens have positions
+
+
+def test_padded_frames_do_not_change_valid_results(vae):
+    x = torch.randn(2, 30, 219)
+    lengths = torch.tensor([30, 17])
+    mu, logvar = vae.encode(x, lengths=lengths)
+    junk = x.clone()
+    junk[1, 17:] = 1e3  # anything in the padded frames
+    mu_j, logvar_j = vae.encode(junk, lengths=lengths)
+    mu_short, _ = vae.encode(x[1:, :17])
+    torch.testing.assert_close(mu_j, mu)
+    torch.testing.assert_close(logvar_j, logvar)
+    torch.testing.assert_close(mu_short[0], mu[1], atol=1e-5, rtol=1e-5)
+    out = vae.decode(mu, 30, lengths=lengths)
+    assert torch.count_nonzero(out[1, 17:]) == 0
+    torch.testing.assert_close(out[1, :17], vae.decode(mu[1:], 17)[0], atol=1e-5, rtol=1e-5)
+    mask = torch.arange(30)[None] < lengths[:, None]
+    torch.testing.assert_close(vae.encode(x, mask=mask)[0], mu)
+
+
+def test_bad_inputs(vae):
+    with pytest.raises(ConfigError, match=r"\(B, T, 219\)"):
+        vae.encode(torch.randn(2, 10, 216))
+    with pytest.raises(ConfigError, match="1 … 498 frames"):
+        vae.encode(torch.randn(1, 499, 219))
+    with pytest.raises(ConfigError, match="lengths must be in"):
+        vae.encode(torch.randn(2, 10, 219), lengths=torch.tensor([10, 0]))
+    with pytest.raises(ConfigError, match="not both"):
+        vae.encode(torch.randn(1, 10, 219), lengths=torch.tensor([3]), mask=torch.ones(1, 10, dtype=torch.bool))
+    with pytest.raises(ConfigError, match="latents must have shape"):
+        vae.decode(torch.randn(2, 2, 32), 10)
+    with pytest.raises(ConfigError, match="n_frames"):
+        vae.decode(torch.randn(2, 1, 32), 0)
+    with pytest.raises(ConfigError, match="floating point"):
+        vae.encode(torch.ones(1, 4, 219, dtype=torch.long))
+    with pytest.raises(ConfigError, match="mask must be"):
+        frame_mask(2, 5, mask=torch.ones(2, 4, dtype=torch.bool))
+    with pytest.raises(ConfigError, match="at least one valid frame"):
+        frame_mask(1, 3, mask=torch.zeros(1, 3, dtype=torch.bool))
+    with pytest.raises(ConfigError, match="DanceVAEConfig"):
+        DanceVAE(dataclasses.asdict(dance_vae_preset("tiny")))  # type: ignore[arg-type]
