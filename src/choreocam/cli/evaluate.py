@@ -9,7 +9,7 @@ from pathlib import Path
 
 from choreocam.core.errors import UsageError
 
-__all__ = ["eval_camera", "eval_dance"]
+__all__ = ["eval_camera", "eval_camera_checkpoint", "eval_dance"]
 
 
 def _runs(items: list[str]) -> dict[float, list[Path]]:
@@ -32,14 +32,44 @@ def _table(report) -> str:  # noqa: ANN001 - MetricReport
     return markdown_table(report)
 
 
+def _split_of(gt: Path) -> tuple[Path, str]:
+    from choreocam.data.dcm import DCM_SPLITS
+
+    return (gt.parent, gt.name) if gt.name in DCM_SPLITS else (gt, "Test")
+
+
+def eval_camera_checkpoint(checkpoint: Path, gt: Path, *, out: Path | None, steps: int, seed: int,
+                           plots: bool) -> str:
+    """Generate every piece of the split with a trained camera model and score the set."""
+    from choreocam.pipelines.camera import CameraGenerationOptions
+    from choreocam.pipelines.camera_eval import camera_generator, evaluate_camera_model, load_eval_pieces
+    from choreocam.pipelines.evaluate import write_report
+    from choreocam.training.camera_task import load_camera_model
+
+    model, normalizers, meta = load_camera_model(checkpoint)
+    root, split = _split_of(gt)
+    pieces = load_eval_pieces(root, split=split, music=model.config.music_features)
+    generate = camera_generator(model, normalizers, options=CameraGenerationOptions(steps=steps, seed=seed))
+    label = f"{meta.get('label', 'model')} (step {meta['step']})"
+    report = evaluate_camera_model(generate, pieces, label=label)
+    report.meta.update(checkpoint=str(checkpoint), data=str(root), split=split, steps=steps, seed=seed)
+    if out is not None:
+        write_report(report, out, plots=plots)
+    tail = f"\n\nwrote {out}/metrics.json, metrics.md" + (" and plots" if plots else "") if out is not None else ""
+    return f"{len(pieces)} {split} pieces generated with {checkpoint}\n\n" + _table(report) + tail
+
+
 def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str], vmd_mode: str,
-                plots: bool) -> str:
+                plots: bool, checkpoint: Path | None = None, steps: int = 50, seed: int = 0) -> str:
     from choreocam.pipelines.evaluate import evaluate_camera_dirs, evaluate_camera_runs
 
     if vmd_mode not in ("dcm", "mmd"):
         raise UsageError(f"--vmd-mode must be dcm or mmd, got {vmd_mode!r}")
-    if bool(pred) == bool(runs):
-        raise UsageError("give either --pred FOLDER (repeat it for several seeds) or --run WEIGHT=FOLDER, not both")
+    if sum([bool(pred), bool(runs), checkpoint is not None]) != 1:
+        raise UsageError("give one of --pred FOLDER (repeat it for several seeds), --run WEIGHT=FOLDER or "
+                         "--checkpoint RUN_DIR")
+    if checkpoint is not None:
+        return eval_camera_checkpoint(checkpoint, gt, out=out, steps=steps, seed=seed, plots=plots)
     if runs:
         if out is None:
             raise UsageError("--run needs -o/--output for the trade-off table and plot")

@@ -47,6 +47,8 @@ eval_app = typer.Typer(help="The papers' metrics on folders of results: tables (
 app.add_typer(eval_app, name="eval")
 train_app = typer.Typer(help="Train the learned models (PyTorch Lightning; one device or many).", no_args_is_help=True)
 app.add_typer(train_app, name="train")
+dance_app = typer.Typer(help="Learned dances (EnchantDance, EDGE): generate them for a song.", no_args_is_help=True)
+app.add_typer(dance_app, name="dance")
 
 
 def _version(value: bool) -> None:
@@ -281,10 +283,26 @@ def film_cmd(
     render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
+    dance_model: Annotated[Path | None, typer.Option("--dance-model", help="Generate the dance with a "
+                                                     "`train dance` run (EnchantDance or EDGE).")] = None,
+    genre: Annotated[str, typer.Option("--genre", help="With --dance-model: auto, none or a genre.")] = "auto",
+    genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run (for "
+                                                          "--genre auto).")] = None,
 ) -> None:
     """Film a dance to a song: camera.vmd, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png, report.json."""
     from choreocam.cli.film import film
 
+    if dance_model is not None:
+        if dance is not None:
+            raise typer.BadParameter("give --dance or --dance-model, not both", param_hint="--dance-model")
+        from choreocam.cli.dance import film_dance_model
+
+        typer.echo(film_dance_model(song, output, dance_model=dance_model, genre=genre,
+                                    genre_checkpoint=genre_checkpoint, model=model, music_offset=music_offset,
+                                    seed=seed, show_progress=not quiet, camera=camera, size=size, render=render,
+                                    force=force, shots_per_minute=shots_per_minute, intensity=intensity,
+                                    shot_mix=shot_mix, camera_checkpoint=camera_checkpoint, steps=steps))
+        return
     typer.echo(film(song, output, dance=dance, model=model, music_offset=music_offset, camera=camera, seed=seed,
                     size=size, render=render, force=force, show_progress=not quiet,
                     shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
@@ -474,11 +492,16 @@ def eval_camera_cmd(
     vmd_mode: Annotated[str, typer.Option("--vmd-mode", help="Replay VMD results like the dataset (dcm) or MMD.")]
     = "dcm",
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the plots.")] = True,
+    checkpoint: Annotated[Path | None, typer.Option("--checkpoint", help="A run of `choreocam train camera`: "
+                                                    "generate every piece of the --gt split, then score.")] = None,
+    steps: Annotated[int, typer.Option("--steps", help="DDIM steps (with --checkpoint).")] = 50,
+    seed: Annotated[int, typer.Option("--seed", help="Sampling seed (with --checkpoint).")] = 0,
 ) -> None:
     """DanceCamera3D's metrics (FID_k, FID_s, Dist_k, Dist_s, DMR, LCD, plus extras), GT row first."""
     from choreocam.cli.evaluate import eval_camera
 
-    typer.echo(eval_camera(list(pred or []), gt, out=output, runs=list(run or []), vmd_mode=vmd_mode, plots=plots))
+    typer.echo(eval_camera(list(pred or []), gt, out=output, runs=list(run or []), vmd_mode=vmd_mode, plots=plots,
+                           checkpoint=checkpoint, steps=steps, seed=seed))
 
 
 @eval_app.command("dance")
@@ -522,6 +545,8 @@ def train_camera_cmd(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print parameters and FLOPs per window, then exit.")]
     = False,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the initialisation, data order and noise.")] = 0,
+    preview: Annotated[bool, typer.Option("--preview/--no-preview", help="At every checkpoint, film the first "
+                                          "validation piece (previews/step-N/camera.vmd, storyboard.png).")] = True,
 ) -> None:
     """Train DanceCamera3D's camera diffusion model (Adan, EMA, losses of the paper) on a DCM release."""
     from choreocam.cli.train import train_camera
@@ -530,7 +555,72 @@ def train_camera_cmd(
         raise typer.BadParameter("--data is required unless --dry-run", param_hint="--data")
     typer.echo(train_camera(data, output, preset=preset, music_features=music_features, devices=devices,
                             precision=precision, max_steps=max_steps, max_minutes=max_minutes,
-                            batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed))
+                            batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed, preview=preview))
+
+
+def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
+                 batch_size, resume, dry_run, seed):
+    from choreocam.cli.dance import train_dance
+
+    if data is None and not dry_run:
+        raise typer.BadParameter("--data is required unless --dry-run", param_hint="--data")
+    typer.echo(train_dance(stage, data, output, layout=layout, preset=preset, music_features=music_features,
+                           devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
+                           batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed))
+
+
+def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: ANN202
+    def command(
+        output: Annotated[Path, typer.Option("-o", "--output", help="Run folder (vae/, diffusion/ or edge/).")],
+        data: Annotated[Path | None, typer.Option("--data", help="Dataset folder.")] = None,
+        layout: Annotated[str, typer.Option("--layout", help="aistpp, choreospectrum or synthetic.")] = "aistpp",
+        preset: Annotated[str, typer.Option("--preset", help="paper, tiny, edge (or edge-tiny).")] = default_preset,
+        music_features: Annotated[str, typer.Option("--music-features", help="fact35, bailando438 or jukebox.")]
+        = "fact35",
+        devices: Annotated[int, typer.Option("--devices", help="Devices; DDP when > 1.")] = 1,
+        precision: Annotated[str, typer.Option("--precision", help="32, bf16 or 16 (mixed).")] = "32",
+        max_steps: Annotated[int | None, typer.Option("--max-steps", help="Steps per stage.")] = None,
+        max_minutes: Annotated[float | None, typer.Option("--max-minutes", help="Minutes in all.")] = None,
+        batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per device and step.")] = 64,
+        resume: Annotated[bool, typer.Option("--resume", help="Continue the stage in --output.")] = False,
+        dry_run: Annotated[bool, typer.Option("--dry-run", help="Print parameters and FLOPs per window.")] = False,
+        seed: Annotated[int, typer.Option("--seed", help="Seed of the initialisation, data order and noise.")] = 0,
+    ) -> None:
+        _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps,
+                     max_minutes, batch_size, resume, dry_run, seed)
+
+    command.__doc__ = doc
+    return command
+
+
+train_app.command("dance-vae")(_dance_train_command(
+    "dance-vae", "Train EnchantDance's Dance VAE (RUN/vae).", "paper"))
+train_app.command("dance")(_dance_train_command(
+    "dance", "Train the dance generator: latent diffusion on RUN/vae (both stages on an empty RUN), or EDGE.",
+    "paper"))
+
+
+@dance_app.command("generate")
+def dance_generate_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="dance.vmd, dance.bvh or dance.npz.")],
+    music: Annotated[Path, typer.Option("--music", help="The song.")],
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="A `train dance` run folder.")],
+    genre: Annotated[str, typer.Option("--genre", help="auto, none, pop, ballet, latin or house.")] = "auto",
+    genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run.")]
+    = None,
+    seconds: Annotated[float | None, typer.Option("--seconds", help="Only the first S seconds.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the sampling.")] = 0,
+    steps: Annotated[int, typer.Option("--steps", help="DDIM steps.")] = 50,
+    guidance: Annotated[float | None, typer.Option("--guidance", help="Guidance weight (default per model).")]
+    = None,
+    model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD to retarget a .vmd onto.")] = None,
+    legs: Annotated[str, typer.Option("--legs", help="fk or ik (.vmd).")] = "fk",
+) -> None:
+    """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""
+    from choreocam.cli.dance import dance_generate
+
+    typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
+                              seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs))
 
 
 def _one_line(message: str) -> str:

@@ -1269,6 +1269,7 @@ def fit(
         warnings.filterwarnings("ignore", message=r".*smaller than the logging interval.*")
         warnings.filterwarnings("ignore", message=r".*`training_step` returned.*")
         warnings.filterwarnings("ignore", message=r".*Experiment logs directory.*")
+        warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode.*")  # frozen parts (a VAE) stay eval
         try:
             trainer = pl.Trainer(
                 accelerator=config.accelerator, devices=config.devices, strategy=_strategy(config),

@@ -1,0 +1,128 @@
+"""``train dance-vae`` / ``train dance`` and ``dance generate`` as plain functions (tiny presets, a few steps,
+a tiny synthetic ChoreoSpectrum3D folder of two genres)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from choreocam.cli.dance import dance_generate, load_dance_model, train_dance
+from choreocam.convert.smpl_export import read_amass_npz
+from choreocam.core.errors import UsageError
+from choreocam.data.choreospectrum import write_choreospectrum_sequence, write_choreospectrum_split
+from choreocam.data.representations import encode_enchantdance219
+from choreocam.formats.vmd import read_vmd
+from choreocam.synth.music import generate_song, write_song
+from choreocam.training.dance_tasks import DanceLatentModel
+
+KW = dict(layout="synthetic", music_features="fact35", devices=1, precision="32", max_steps=2, max_minutes=None,
+          batch_size=2, resume=False, dry_run=False, seed=0)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory) -> Path:
+    """A folder in the layout `choreocam data synth --layout choreospectrum` writes (synthetic names, 35-d
+    features), built directly with smooth motion and random features (the writer itself is tested elsewhere)."""
+    root = tmp_path_factory.mktemp("cs3d")
+    g = np.random.default_rng(1)
+    splits = {"train": [], "test": []}
+    for i, genre in enumerate(["HO", "BR", "HO", "BR", "PO"]):
+        t = np.arange(200)[:, None, None] / 20.0
+        poses = 0.3 * np.sin(2 * t + g.uniform(0, 6, (1, 24, 3)))
+        trans = np.concatenate([0.2 * np.sin(t[:, 0]), 0.9 + 0 * t[:, 0], 0.1 * np.cos(t[:, 0])], axis=1)
+        name = f"g{genre}_song{i:03d}_clip00"
+        write_choreospectrum_sequence(root, name, motion_219=encode_enchantdance219(poses, trans).astype(np.float32),
+                                      features=g.normal(size=(200, 35)).astype(np.float32))
+        splits["test" if i == 4 else "train"].append(name)
+    for split, names in splits.items():
+        write_choreospectrum_split(root, split, names)
+    return root
+
+
+@pytest.fixture(scope="module")
+def song(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("song") / "song.wav"
+    write_song(generate_song(style="pop", bpm=120, duration_s=6.0, seed=2), path)
+    return path
+
+
+def test_dry_runs_print_parameters_and_flops():
+    text = train_dance("dance", None, Path("unused"), preset="tiny", **{**KW, "dry_run": True})
+    assert "Dance VAE" in text and "latent denoiser" in text and "GFLOP per 240-frame window" in text
+    text = train_dance("dance-vae", None, Path("unused"), preset="paper", **{**KW, "dry_run": True,
+                                                                            "layout": "choreospectrum"})
+    assert "18,009,563 parameters" in text and "200-frame window" in text
+    text = train_dance("dance", None, Path("unused"), preset="edge", **{**KW, "dry_run": True, "layout": "aistpp"})
+    assert "EDGE denoiser" in text and "150-frame window" in text
+
+
+def test_two_stages_then_generate_each_format(tmp_path, data, song):
+    run = tmp_path / "run"
+    text = train_dance("dance", data, run, preset="tiny", **KW)
+    assert "Dance VAE: trained 2 steps" in text and "latent diffusion: trained 2 steps" in text
+    loaded = load_dance_model(run)
+    assert isinstance(loaded.model, DanceLatentModel) and loaded.fps == 20 and loaded.window == 200
+    assert loaded.music_features == "fact35"
+    with pytest.warns(UserWarning, match="unconditional"):
+        out = dance_generate(song, run, tmp_path / "dance.npz", seconds=4.0, steps=3, seed=1)
+    assert "4.0 s of dance at 20 fps" in out
+    npz = read_amass_npz(tmp_path / "dance.npz")
+    assert npz.rotations.shape == (80, 24, 3, 3)
+    from choreocam.cli.main import main
+
+    assert main(["dance", "generate", "--music", str(song), "--checkpoint", str(run), "--genre", "house",
+                 "--seconds", "2", "--steps", "2", "-o", str(tmp_path / "dance.vmd")]) == 0
+    assert len(read_vmd(tmp_path / "dance.vmd").bones) > 0
+    # the same run again: the diffusion stage exists, so a second `train dance` refuses to overwrite it
+    with pytest.raises(UsageError, match="not empty"):
+        train_dance("dance", data, run, preset="tiny", **KW)
+    # resume continues the diffusion stage on top of the trained VAE
+    text = train_dance("dance", data, run, preset="tiny", **{**KW, "resume": True, "max_steps": 3})
+    assert "latent diffusion: trained 1 steps (now at step 3)" in text and "Dance VAE" not in text
+
+
+@pytest.mark.slow
+def test_vae_only_run_then_diffusion_on_top(tmp_path, data):
+    run = tmp_path / "run"
+    assert "Dance VAE: trained 2 steps" in train_dance("dance-vae", data, run, preset="tiny", **KW)
+    with pytest.raises(UsageError, match="holds only a trained Dance VAE"):
+        load_dance_model(run)
+    text = train_dance("dance", data, run, preset="tiny", **KW)
+    assert "Dance VAE" not in text.split("\n", 1)[1] and "latent diffusion: trained 2 steps" in text
+    assert load_dance_model(run).step == 2
+
+
+def test_bad_inputs(tmp_path, data, song):
+    with pytest.raises(UsageError, match="--preset must be one of"):
+        train_dance("dance", data, tmp_path / "r", preset="huge", **KW)
+    with pytest.raises(UsageError, match="EDGE has no VAE stage"):
+        train_dance("dance-vae", data, tmp_path / "r", preset="edge", **KW)
+    with pytest.raises(UsageError, match="use --layout aistpp"):
+        train_dance("dance", data, tmp_path / "r", preset="edge-tiny", **KW)
+    with pytest.raises(UsageError, match="--layout must be one of"):
+        train_dance("dance", data, tmp_path / "r", preset="tiny", **{**KW, "layout": "bvh"})
+    with pytest.raises(UsageError, match="music features are 35-d, not bailando438"):
+        train_dance("dance", data, tmp_path / "r", preset="tiny", **{**KW, "music_features": "bailando438"})
+    with pytest.raises(UsageError, match="neither a synthetic AIST"):
+        train_dance("dance", tmp_path, tmp_path / "r", preset="tiny", **KW)
+    with pytest.raises(UsageError, match="--max-steps or --max-minutes"):
+        train_dance("dance", data, tmp_path / "r", preset="tiny", **{**KW, "max_steps": None})
+    with pytest.raises(UsageError, match="-o must end in"):
+        dance_generate(song, tmp_path, tmp_path / "dance.fbx")
+    with pytest.raises(UsageError, match="does not exist"):
+        dance_generate(song, tmp_path / "nothing", tmp_path / "dance.bvh")
+    with pytest.raises(UsageError, match="--seconds must be a positive"):
+        dance_generate(song, tmp_path, tmp_path / "dance.bvh", seconds=-1.0)
+
+
+def test_main_turns_errors_into_one_line(tmp_path, song, capsys):
+    from choreocam.cli.main import main
+
+    assert main(["dance", "generate", "--music", str(song), "--checkpoint", str(tmp_path / "nothing"),
+                 "-o", str(tmp_path / "d.bvh")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert main(["train", "dance", "--dry-run", "--preset", "tiny", "-o", str(tmp_path / "r")]) == 0
+    assert "latent denoiser" in capsys.readouterr().out
