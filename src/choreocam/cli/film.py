@@ -155,18 +155,20 @@ def _model_camera(checkpoint: Path, song, joints, *, seed: int, steps: int, gw1:
     import numpy as np
 
     from choreocam.audio.features import music_features
-    from choreocam.pipelines.camera import CameraGenerationOptions, camera_to_vmd, generate_camera
+    from choreocam.pipelines.camera import CameraGenerationOptions, camera_to_vmd
+    from choreocam.pipelines.camera_eval import camera_generator
     from choreocam.pipelines.film import FPS
-    from choreocam.training.camera_task import load_camera_denoiser
+    from choreocam.training.camera_task import load_camera_model
 
-    net, normalizers, _ = load_camera_denoiser(checkpoint)
+    net, normalizers, _ = load_camera_model(checkpoint)
     feats = music_features(song.y, sr=song.sr, fps=FPS, kind=net.config.music_features)
     aligned = np.zeros((song.n_frames, feats.shape[1]), np.float32)  # the song starts at the music offset
     src = np.arange(song.n_frames) - song.offset
     ok = (src >= 0) & (src < feats.shape[0])
     aligned[ok] = feats[src[ok]]
-    cam = generate_camera(net, normalizers, joints, aligned,
-                          options=CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed))
+    generate = camera_generator(net, normalizers, postprocess=True,
+                                options=CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed))
+    cam = generate(joints, aligned)
     return camera_to_vmd(cam), cam
 
 

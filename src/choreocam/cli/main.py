@@ -530,8 +530,8 @@ def eval_dance_cmd(
 def train_camera_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Run folder (checkpoints, logs).")],
     data: Annotated[Path | None, typer.Option("--data", help="The DCM release (Train/, Validation/).")] = None,
-    preset: Annotated[str, typer.Option("--preset", help="paper (the reference size) or tiny (CPU tests).")]
-    = "paper",
+    preset: Annotated[str, typer.Option("--preset", help="paper (the reference size), tiny (CPU tests), lstm or "
+                                        "fact-ar (the paper's baselines; lstm-tiny, fact-ar-tiny).")] = "paper",
     music_features: Annotated[str, typer.Option("--music-features", help="fact35, bailando438 or jukebox.")]
     = "fact35",
     devices: Annotated[int, typer.Option("--devices", help="Devices (GPUs, or CPU processes); DDP when > 1.")] = 1,

@@ -33,7 +33,8 @@ from choreocam.director.keys import camera_motion, fit_keys
 from choreocam.formats.vmd import VmdMotion
 from choreocam.geometry.camera import CameraPose, mmd_camera_pose, pose_to_mmd_camera
 
-__all__ = ["CameraGenerationOptions", "GeneratedCamera", "camera_to_vmd", "generate_camera", "replay"]
+__all__ = ["CameraGenerationOptions", "GeneratedCamera", "camera_to_vmd", "finish_camera", "generate_camera",
+           "replay"]
 
 WINDOW = 150
 HOP = 75
@@ -166,12 +167,26 @@ def generate_camera(
     finally:
         model.train(was_training)
     blended = blend_windows(x0.numpy().astype(np.float64), starts, max(n, WINDOW))[:n]
+    return finish_camera(blended, normalizers, postprocess=options.postprocess)
+
+
+def finish_camera(normalised: np.ndarray, normalizers: Any, *, postprocess: bool = True) -> GeneratedCamera:
+    """A model's normalised polar camera (F, 8) as a :class:`GeneratedCamera`: clipped to [−1, 1],
+    un-normalised, turned into the DCM camera pose, and (``postprocess``) cut and smoothed (spec §7.2).
+
+    Raises:
+        ConfigError: not an (F, 8) array.
+    """
+    normalised = np.asarray(normalised, np.float64)
+    if normalised.ndim != 2 or normalised.shape[1] != 8 or len(normalised) < 1:
+        raise ConfigError(f"finish_camera: expected a normalised (frames, 8) polar camera, got {normalised.shape}")
+    n = len(normalised)
     full = np.zeros((n, 11))  # the normalisers work on the 11-d vector [polar 8 | eye 3]
-    full[:, :8] = np.clip(blended, -1.0, 1.0)
+    full[:, :8] = np.clip(normalised, -1.0, 1.0)
     polar = np.asarray(normalizers.camera(full, inverse=True), np.float64)[:, :8]
     pose_ = mmd_camera_pose(polar[:, 0], polar[:, 1:4], polar[:, 4:7], convention="dcm")
     fov = polar[:, 7]
-    if options.postprocess and n >= 3:
+    if postprocess and n >= 3:
         f = postprocess_camera(pose_.eye, pose_.x_axis, pose_.y_axis, pose_.z_axis, fov)
         pose_ = CameraPose(eye=f.eye, x_axis=f.x_axis, y_axis=f.y_axis, z_axis=f.z_axis)
         fov, cuts = f.fov, np.asarray(f.cuts, np.int64)

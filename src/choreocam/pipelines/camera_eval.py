@@ -24,8 +24,8 @@ from choreocam.core.errors import ConfigError
 from choreocam.core.paths import PathLike
 from choreocam.evaluation.suite import CameraPiece, MetricReport, evaluate_camera
 
-__all__ = ["DcmEvalPiece", "diffusion_camera_generator", "evaluate_camera_model", "load_eval_pieces",
-           "predicted_piece", "write_camera_preview"]
+__all__ = ["DcmEvalPiece", "camera_generator", "diffusion_camera_generator", "evaluate_camera_model",
+           "load_eval_pieces", "predicted_piece", "write_camera_preview"]
 
 Generator = Callable[[np.ndarray, np.ndarray], Any]
 
@@ -80,17 +80,38 @@ def predicted_piece(camera: Any, piece: DcmEvalPiece) -> CameraPiece:
                        np.asarray(pose.z_axis), fov, piece.joints, mask=mask, name=piece.gt.name)
 
 
-def diffusion_camera_generator(model: Any, normalizers: Any, *, options: Any = None) -> Generator:
-    """``generate(joints, music)`` of a camera denoiser: :func:`choreocam.pipelines.camera.generate_camera`
-    with ``options`` (default: the reference's sampling) and no post-processing."""
+def camera_generator(model: Any, normalizers: Any, *, options: Any = None, seed_camera: Any = None,
+                     postprocess: bool = False) -> Generator:
+    """``generate(joints, music)`` of any camera model: the diffusion denoiser (long-mode sampling with
+    ``options``, :func:`choreocam.pipelines.camera.generate_camera`) or a baseline (``options.seed`` and
+    ``seed_camera`` passed on). Without post-processing by default (how the metrics are computed, spec §7.2)."""
+    from choreocam.models.camera_baselines import CameraFactAR, CameraLSTM
+    from choreocam.models.camera_denoiser import CameraDenoiser
     from choreocam.pipelines.camera import CameraGenerationOptions, generate_camera
 
-    opts = replace(options or CameraGenerationOptions(), postprocess=False)
+    if isinstance(model, CameraDenoiser):
+        opts = replace(options or CameraGenerationOptions(), postprocess=postprocess)
 
-    def generate(joints: np.ndarray, music: np.ndarray) -> Any:
-        return generate_camera(model, normalizers, joints, music, options=opts)
+        def generate(joints: np.ndarray, music: np.ndarray) -> Any:
+            return generate_camera(model, normalizers, joints, music, options=opts)
 
-    return generate
+        return generate
+    if isinstance(model, CameraLSTM | CameraFactAR):
+        from choreocam.pipelines.camera_baselines import generate_camera_baseline
+
+        seed = 0 if options is None else int(options.seed)
+
+        def generate_baseline(joints: np.ndarray, music: np.ndarray) -> Any:
+            return generate_camera_baseline(model, normalizers, joints, music, seed_camera=seed_camera,
+                                            postprocess=postprocess, seed=seed)
+
+        return generate_baseline
+    raise ConfigError(f"camera_generator: not a camera model: {type(model).__name__}")
+
+
+def diffusion_camera_generator(model: Any, normalizers: Any, *, options: Any = None) -> Generator:
+    """``generate(joints, music)`` of a camera denoiser, without post-processing (:func:`camera_generator`)."""
+    return camera_generator(model, normalizers, options=options)
 
 
 def evaluate_camera_model(

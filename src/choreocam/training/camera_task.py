@@ -41,6 +41,7 @@ __all__ = [
     "CameraTaskConfig",
     "camera_model_report",
     "load_camera_denoiser",
+    "load_camera_model",
 ]
 
 #: :attr:`CheckpointSpec.kind` of camera denoiser checkpoints.
@@ -228,3 +229,30 @@ def camera_model_report(config: CameraDenoiserConfig) -> dict[str, Any]:
     return {"parameters": rep.parameters, "trainable_parameters": rep.trainable_parameters,
             "forward_flops": flops.forward, "train_flops": 3 * flops.forward, "encode_flops": flops.encode,
             "denoise_flops": flops.denoise, "seq_len": config.seq_len}
+
+
+def load_camera_model(path: Path, *, ema: bool = True) -> tuple[nn.Module, DcmNormalizers, dict[str, Any]]:
+    """Any trained camera model, by the checkpoint's kind: the diffusion denoiser or a baseline (lstm, fact-ar).
+
+    Returns:
+        ``(model, normalizers, metadata)`` as :func:`load_camera_denoiser`, with ``metadata["label"]`` naming the
+        model (``"DanceCamera3D"``, ``"DanceRevolution-style LSTM"``, ``"FACT-style AR"``).
+
+    Raises:
+        UsageError: not a checkpoint.
+        FormatError: not a camera model, or a damaged checkpoint.
+    """
+    from choreocam.training.camera_baseline_task import CAMERA_BASELINE_KIND, load_camera_baseline
+    from choreocam.training.engine import read_checkpoint
+
+    kind = read_checkpoint(path).kind
+    if kind == CAMERA_MODEL_KIND:
+        model, norms, meta = load_camera_denoiser(path, ema=ema)
+        return model, norms, {**meta, "label": "DanceCamera3D"}
+    if kind == CAMERA_BASELINE_KIND:
+        model, norms, meta = load_camera_baseline(path, ema=ema)
+        name = {"lstm": "DanceRevolution-style LSTM", "fact-ar": "FACT-style AR"}.get(model.config.kind,
+                                                                                      model.config.kind)
+        return model, norms, {**meta, "label": name}
+    raise FormatError(f"{path}: holds a {kind!r} model, not a camera model ({CAMERA_MODEL_KIND} or "
+                      f"{CAMERA_BASELINE_KIND})")

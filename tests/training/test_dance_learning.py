@@ -1,0 +1,239 @@
+"""Does EnchantDance learn? (issue 10 §6) — slow checks on a synthetic AIST++-layout dataset (issue 7).
+
+One experiment (module fixture) trains, on CPU, the tiny Dance VAE and on top of it the tiny genre-conditioned
+latent denoiser, on the train split of a synthetic AIST++ folder with four genres of distinct move vocabularies
+(krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half time), then generates one
+window for every held-out window of the test split (``ch02`` dances on the ten test music ids: songs never
+seen in training). Three checks, each printing its table (``pytest -s``) with the ground-truth row beside:
+
+1. VAE reconstruction of held-out windows: mean joint position error (SMPL FK of the decoded 219-d vectors
+   against FK of the ground truth, cm) < 0.3 × the data's own variation (mean distance of the held-out poses
+   to their mean pose).
+2. BAS (Bailando, music → dance, :func:`choreocam.evaluation.beat_align.beat_align_score`) of the dances
+   generated for held-out songs: against their own songs' beats > against the beats of shuffled songs
+   (each window paired with a window of a different song).
+3. Genre: a nearest-centroid/logistic classifier (:mod:`choreocam.evaluation.genre_motion`) trained on the
+   ground-truth train windows rates dances generated with a requested genre (every genre requested for every
+   held-out song) as that genre more often than the same songs' null-genre generations, which are rated
+   against the same requests (chance = 1/4 when the null-genre dance follows only the music).
+
+Sizes: 20 fps (every 3rd 60-fps frame, ChoreoSpectrum3D's rate) and 80-frame (4-s) windows keep the CPU
+cost down; dropout is off in both models (few steps: dropout only slows convergence here).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from choreocam.audio.aistpp import AISTPP_GENRES, parse_aistpp_name
+from choreocam.audio.beats import beats
+from choreocam.audio.io import load_audio
+from choreocam.data.aistpp import AistppProtocol, AistppWindowDataset
+from choreocam.data.representations import decode_enchantdance219
+from choreocam.data.windows import WindowSpec
+from choreocam.evaluation.beat_align import beat_align_score
+from choreocam.evaluation.genre_motion import fit_genre_classifier, genre_motion_features
+from choreocam.geometry.smpl import smpl_forward_kinematics
+from choreocam.models.dance_denoiser import latent_denoiser_preset
+from choreocam.models.dance_vae import dance_vae_preset
+from choreocam.pipelines.synth_smpl import synth_aistpp
+from choreocam.training.config import TrainConfig
+from choreocam.training.dance_tasks import (
+    DanceVAETask,
+    DanceVAETaskConfig,
+    DanceWindowBatches,
+    LatentDiffusionTask,
+    LatentTaskConfig,
+    sample_latent_dance,
+)
+from choreocam.training.engine import fit
+
+pytestmark = pytest.mark.slow
+
+SEED = 0
+GENRES = ("KR", "WA", "HO", "JB")  # distinct vocabularies (synth/smpl_dance.py GENRES)
+FPS = 20.0
+FRAMES = 80  # 4 s
+TRAIN_STRIDE = 12
+TEST_STRIDE = 40
+MINUTES = 8.0  # synthetic motion in all splits
+D_MODEL = 64
+VAE_STEPS = 600
+LATENT_STEPS = 600
+BATCH = 32
+LR = 2e-3
+SAMPLE_STEPS = 50
+GUIDANCE = 2.0
+
+
+def _protocol(stride: int) -> AistppProtocol:
+    return AistppProtocol(f"enchantdance-{FPS:g}fps", WindowSpec(FRAMES, stride, fps=FPS), int(60 // FPS),
+                          "enchantdance219")
+
+
+def _joints(vectors: torch.Tensor | np.ndarray) -> np.ndarray:
+    """SMPL joints (…, T, 24, 3) of 219-d vectors (matrices projected to SO(3))."""
+    frames = decode_enchantdance219(np.asarray(vectors, dtype=np.float64))
+    return np.asarray(smpl_forward_kinematics(frames.rotations, frames.translation, rotation_format="matrix"))
+
+
+def _train_cfg(steps: int, seed: int) -> TrainConfig:
+    return TrainConfig(optimizer="adamw", lr=LR, weight_decay=0.0, batch_size=BATCH, max_steps=steps,
+                       accelerator="cpu", devices=1, log_every=100, checkpoint_every=10**6, val_every=None,
+                       seed=seed, loggers=("csv",), ema_decay=0.0)
+
+
+def _song_beats(root: Path, names: list[str]) -> dict[str, np.ndarray]:
+    """Beat frames (at FPS) of each test song, from the audio (choreocam.audio.beats)."""
+    out = {}
+    for name in names:
+        mid = parse_aistpp_name(name).music_id
+        if mid not in out:
+            y, sr = load_audio(root / "music" / f"{mid}.wav", sr=None)
+            out[mid] = np.asarray(beats(y, sr=sr, fps=FPS).beat_frames, dtype=np.int64)
+    return out
+
+
+def _window_beats(song_beats: np.ndarray, start: int) -> np.ndarray:
+    b = song_beats - start
+    return b[(b >= 0) & (b < FRAMES)]
+
+
+def _bas(joints: np.ndarray, beat_sets: list[np.ndarray]) -> float:
+    return float(np.mean([beat_align_score(j, b, fps=FPS) for j, b in zip(joints, beat_sets, strict=True)]))
+
+
+def run_experiment(workdir: Path, seed: int = SEED) -> dict:
+    """Build the data, train both models, generate and score; returns every number the checks use."""
+    t_start = time.perf_counter()
+    timings = {}
+    root = workdir / "aistpp"
+    synth_aistpp(root, preset="small", seed=seed, genres=GENRES, minutes=MINUTES)
+    train = AistppWindowDataset(root, split="train", protocol=_protocol(TRAIN_STRIDE), music_kind="fact35")
+    test = AistppWindowDataset(root, split="test", protocol=_protocol(TEST_STRIDE), music_kind="fact35")
+    timings["data"] = time.perf_counter() - t_start
+    code_of = {AISTPP_GENRES.index(g): k for k, g in enumerate(GENRES)}
+    genre_map = tuple(code_of.get(i, -1) for i in range(len(AISTPP_GENRES)))
+
+    # 1. the VAE
+    t0 = time.perf_counter()
+    torch.manual_seed(seed)
+    vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0)
+    vae_task = DanceVAETask(DanceVAETaskConfig(model=vae_cfg))
+    res = fit(vae_task, DanceWindowBatches(train), None, _train_cfg(VAE_STEPS, seed), workdir / "vae")
+    vae = res.task.model.eval()
+    timings["vae"] = time.perf_counter() - t0
+    tb = DanceWindowBatches(test).get_batch(np.arange(len(test)))
+    x = tb["motion"]
+    with torch.no_grad():
+        mu, _ = vae.encode(x)
+        x_rec = vae.decode(mu, FRAMES)
+    j_gt, j_rec = _joints(x), _joints(x_rec)
+    rec_err = float(np.linalg.norm(j_gt - j_rec, axis=-1).mean()) * 100
+    variation = float(np.linalg.norm(j_gt - j_gt.reshape(-1, 24, 3).mean(axis=0), axis=-1).mean()) * 100
+
+    # 2. the latent denoiser on top (genre-conditioned; music and genre dropped for guidance)
+    t0 = time.perf_counter()
+    torch.manual_seed(seed + 1)
+    den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, music_dim=35,
+                                     n_genres=len(GENRES), dropout=0.0, music_encoder_dim=D_MODEL,
+                                     music_encoder_ffn_dim=2 * D_MODEL, time_embed_dim=D_MODEL)
+    lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=0.2,
+                                                    genre_drop=0.2), vae)
+    res = fit(lat_task, DanceWindowBatches(train), None, _train_cfg(LATENT_STEPS, seed), workdir / "latent")
+    model = res.task.model.eval()
+    timings["latent"] = time.perf_counter() - t0
+
+    # generation for the held-out songs
+    t0 = time.perf_counter()
+    music = tb["music"]
+    n = music.shape[0]
+    own = torch.tensor([code_of[int(g)] for g in tb["genre"]])
+    g = len(GENRES)
+    requested = torch.arange(g).repeat_interleave(n)  # every genre for every window
+    music_all = torch.cat([music.repeat(g, 1, 1), music])
+    genre_all = torch.cat([requested, torch.full((n,), -1)])
+    gen = sample_latent_dance(model, music_all, genre_all, steps=SAMPLE_STEPS, guidance=GUIDANCE,
+                              generator=torch.Generator().manual_seed(seed + 2))
+    j_all = _joints(gen.motion)
+    j_req, j_null = j_all[: g * n], j_all[g * n:]
+    j_own = j_req.reshape(g, n, FRAMES, 24, 3)[own, np.arange(n)]  # generated with the song's own genre
+    timings["generate"] = time.perf_counter() - t0
+
+    # BAS against own / shuffled songs (a derangement across different songs)
+    song_beats = _song_beats(root, list(test.names))
+    seq = tb["sequence"].numpy()
+    starts = tb["start"].numpy()
+    mids = [parse_aistpp_name(test.names[s]).music_id for s in seq]
+    own_beats = [_window_beats(song_beats[m], int(st)) for m, st in zip(mids, starts, strict=True)]
+    rng = np.random.default_rng(seed)
+    shuffled = []
+    for i in range(n):
+        others = [k for k in range(n) if mids[k] != mids[i]]
+        shuffled.append(own_beats[int(rng.choice(others))])
+    bas = {"gt_own": _bas(j_gt, own_beats), "gt_shuffled": _bas(j_gt, shuffled),
+           "gen_own": _bas(j_own, own_beats), "gen_shuffled": _bas(j_own, shuffled)}
+
+    # genre classifier on the ground-truth train windows
+    trb = DanceWindowBatches(train).get_batch(np.arange(len(train)))
+    f_train = genre_motion_features(_joints(trb["motion"]), fps=FPS)
+    y_train = np.array([code_of[int(v)] for v in trb["genre"]])
+    clf = fit_genre_classifier(f_train, y_train, n_classes=g)
+    y_req = requested.numpy()
+    pred_req = clf.predict(genre_motion_features(j_req, fps=FPS))
+    pred_null = clf.predict(genre_motion_features(j_null, fps=FPS))
+    genre = {"gt_test_acc": clf.accuracy(genre_motion_features(j_gt, fps=FPS), own.numpy()),
+             "train_acc": clf.accuracy(f_train, y_train),
+             "cond_rate": float(np.mean(pred_req == y_req)),
+             "null_rate": float(np.mean(np.tile(pred_null, g) == y_req)),
+             "cond_own_rate": float(np.mean(pred_req.reshape(g, n)[own.numpy(), np.arange(n)] == own.numpy())),
+             "null_own_rate": float(np.mean(pred_null == own.numpy())),
+             "per_genre": [float(np.mean(pred_req[y_req == k] == k)) for k in range(g)]}
+    timings["total"] = time.perf_counter() - t_start
+    return {"rec_err_cm": rec_err, "variation_cm": variation, "bas": bas, "genre": genre, "timings": timings,
+            "n_train": len(train), "n_test": n}
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    with tempfile.TemporaryDirectory() as tmp:
+        yield run_experiment(Path(tmp))
+
+
+def test_vae_reconstructs_held_out_windows(experiment):
+    e = experiment
+    ratio = e["rec_err_cm"] / e["variation_cm"]
+    print(f"\n[VAE] {e['n_train']} train / {e['n_test']} held-out windows; timings (s) "
+          f"{ {k: round(v, 1) for k, v in e['timings'].items()} }")
+    print(f"{'':24s}{'joint error cm':>16s}")
+    print(f"{'GT (held-out variation)':24s}{e['variation_cm']:16.2f}")
+    print(f"{'VAE reconstruction':24s}{e['rec_err_cm']:16.2f}   ratio {ratio:.3f} (< 0.3)")
+    assert ratio < 0.3
+
+
+def test_generated_dances_follow_their_songs_beats(experiment):
+    b = experiment["bas"]
+    print(f"\n[BAS] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
+    print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
+    print(f"{'generated':20s}{b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{b['gen_own'] - b['gen_shuffled']:9.4f}")
+    assert b["gt_own"] > b["gt_shuffled"]  # the data itself is beat-aligned (else the check means nothing)
+    assert b["gen_own"] > b["gen_shuffled"]
+
+
+def test_genre_condition_produces_the_genres_vocabulary(experiment):
+    r = experiment["genre"]
+    print(f"\n[genre] classifier: train acc {r['train_acc']:.3f}, GT held-out acc {r['gt_test_acc']:.3f} (GT row)")
+    print(f"{'':34s}{'rated as requested':>20s}")
+    print(f"{'genre-conditioned (all genres)':34s}{r['cond_rate']:20.3f}   per genre "
+          f"{[round(v, 2) for v in r['per_genre']]}")
+    print(f"{'null genre (same requests)':34s}{r['null_rate']:20.3f}")
+    print(f"{'conditioned, song genre only':34s}{r['cond_own_rate']:20.3f}")
+    print(f"{'null genre, song genre':34s}{r['null_own_rate']:20.3f}")
+    assert r["gt_test_acc"] > 0.6  # the classifier recognises held-out GT dances
+    assert r["cond_rate"] > r["null_rate"]
