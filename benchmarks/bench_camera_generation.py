@@ -1,6 +1,7 @@
 """DanceCamera3D camera generation on the CPU: ours (batched branches, conditions encoded once) vs the naive loop.
 
     python benchmarks/bench_camera_generation.py [--seconds 90] [--steps 2] [--preset paper] [--features fact35]
+        [--tiny]
 
 The ``paper`` denoiser (random weights; speed does not depend on them) generates the camera of a
 song of ``--seconds`` seconds: every 150-frame window of the song in one batch, separated guidance
@@ -49,6 +50,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2, help="steps actually run (then extrapolated)")
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--features", default="fact35")
+    parser.add_argument("--tiny", action="store_true", help="also time the tiny preset at 50 steps (real-time factor)")
     args = parser.parse_args()
     torch.manual_seed(0)
     cfg = camera_denoiser_preset(args.preset, music_features=args.features)
@@ -83,6 +85,25 @@ def main() -> None:
     print(f"speed-up at 50 steps: {rows[1][3] / rows[0][3]:.2f}x (target >= 1.4x); max |ours - naive| = {same:.2e}")
     per_sec = 3 * windows * flops.denoise / args.seconds * 50 / 1e9
     print(f"FLOPs per generated second at 50 steps (ours): {per_sec:.0f} GFLOP")
+    peak = gemm_peak()
+    print(f"this CPU's fp32 GEMM peak (1024² matmul, torch): {peak:.0f} GFLOP/s -> lower bound at 50 steps: "
+          f"{3 * windows * flops.denoise * 50 / peak / 1e9:.0f} s")
+    if args.tiny:
+        tiny = CameraDenoiser(camera_denoiser_preset("tiny", music_features=args.features)).eval()
+        sec, _ = timed(lambda: generate_camera(tiny, norm, joints, music,
+                                               options=CameraGenerationOptions(steps=50, seed=1)))
+        print(f"tiny preset, 50 steps, post-processing included: {sec:.1f} s for {args.seconds:g} s of music "
+              f"(real-time factor {sec / args.seconds:.3f})")
+
+
+def gemm_peak() -> float:
+    a, b = torch.randn(1024, 1024), torch.randn(1024, 1024)
+    for _ in range(3):
+        a @ b
+    t0 = time.perf_counter()
+    for _ in range(10):
+        a @ b
+    return 2 * 1024**3 * 10 / (time.perf_counter() - t0) / 1e9
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ def test_eval_camera_command(tmp_path, capsys):
     assert main(["eval", "camera", "--gt", str(gt), "--run", "oops", "-o", str(out)]) == 2
     assert "--run must be WEIGHT=FOLDER" in capsys.readouterr().err
     assert main(["eval", "camera", "--gt", str(gt)]) == 2
-    assert "give either --pred" in capsys.readouterr().err
+    assert "give one of --pred FOLDER" in capsys.readouterr().err
 
 
 def test_eval_dance_command(tmp_path, capsys):
