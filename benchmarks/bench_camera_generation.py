@@ -64,6 +64,9 @@ def main() -> None:
     rows = []
     outputs = {}
     for label, naive in (("ours", False), ("naive", True)):
+        # untimed warm-up at the real batch (first-touch memory, thread pools), then the timed runs
+        generate_camera(model, norm, joints, music, options=CameraGenerationOptions(steps=1, postprocess=False,
+                                                                                    naive=naive, seed=1))
         times = []
         for steps in (1, 1 + args.steps):
             opts = CameraGenerationOptions(steps=steps, postprocess=False, naive=naive, seed=1)
