@@ -77,6 +77,7 @@ __all__ = [
     "RotaryEmbedding",
     "WindowFlops",
     "camera_denoiser_preset",
+    "film_decode",
     "flops_per_window",
     "sinusoidal_time_embedding",
 ]
@@ -429,6 +430,34 @@ class FiLMDecoderLayer(nn.Module):
         return h + self._film(self.film3, mish_ct, self.ffn(self.norm3(h)))
 
 
+def film_decode(model: nn.Module, x_t: Tensor, t: Tensor | int, cache: Any, *, name: str) -> Tensor:
+    """The FiLM decoder pass of EDGE-style denoisers (spec dancecamera3d.md §5.1 steps 7–10, dance.md §6.1).
+
+    ``model`` has ``time_mlp``, ``time_cond``, ``time_tokens``, ``memory_norm``, ``rotary``, ``input_proj``,
+    ``decoder`` (:class:`FiLMDecoderLayer` s) and ``output_proj``, and a config with ``d_model``,
+    ``time_embedding_base``, ``n_time_tokens`` and ``seq_len``; ``cache`` has ``hidden`` (B, d) and per-layer
+    ``keys``/``values`` of the condition memory (x_t's shape is the caller's to check).
+
+    Raises:
+        ConfigError: ``t`` neither a scalar nor one timestep per row.
+    """
+    c = model.config
+    b = cache.batch_size
+    t = torch.as_tensor(t, device=x_t.device)
+    if t.ndim == 0:
+        t = t.expand(b)
+    if tuple(t.shape) != (b,):
+        raise ConfigError(f"{name}: t must be a scalar or have shape ({b},), got {tuple(t.shape)}")
+    th = F.mish(model.time_mlp(sinusoidal_time_embedding(t, c.d_model, base=c.time_embedding_base).to(x_t.dtype)))
+    mish_ct = F.mish(model.time_cond(th) + cache.hidden)
+    tokens = model.memory_norm(model.time_tokens(th).unflatten(-1, (c.n_time_tokens, c.d_model)))
+    tokens_rot = model.rotary(tokens, offset=c.seq_len)
+    h = model.input_proj(x_t)
+    for layer, k, v in zip(model.decoder, cache.keys, cache.values, strict=True):
+        h = layer(h, mish_ct, k, v, tokens_rot, tokens)
+    return model.output_proj(h)
+
+
 def _pooled_mlp(d: int, eps: float) -> nn.Sequential:
     return nn.Sequential(nn.LayerNorm(d, eps=eps), nn.Linear(d, d), nn.SiLU(), nn.Linear(d, d))
 
@@ -682,22 +711,8 @@ class CameraDenoiser(nn.Module):
         Raises:
             ConfigError: wrong shapes.
         """
-        c = self.config
-        b = cache.batch_size
-        self._check_seq(x_t, c.camera_dim, "x_t", batch=b)
-        t = torch.as_tensor(t, device=x_t.device)
-        if t.ndim == 0:
-            t = t.expand(b)
-        if tuple(t.shape) != (b,):
-            raise ConfigError(f"CameraDenoiser: t must be a scalar or have shape ({b},), got {tuple(t.shape)}")
-        th = F.mish(self.time_mlp(sinusoidal_time_embedding(t, c.d_model, base=c.time_embedding_base).to(x_t.dtype)))
-        mish_ct = F.mish(self.time_cond(th) + cache.hidden)
-        tokens = self.memory_norm(self.time_tokens(th).unflatten(-1, (c.n_time_tokens, c.d_model)))
-        tokens_rot = self.rotary(tokens, offset=c.seq_len)
-        h = self.input_proj(x_t)
-        for layer, k, v in zip(self.decoder, cache.keys, cache.values, strict=True):
-            h = layer(h, mish_ct, k, v, tokens_rot, tokens)
-        return self.output_proj(h)
+        self._check_seq(x_t, self.config.camera_dim, "x_t", batch=cache.batch_size)
+        return film_decode(self, x_t, t, cache, name="CameraDenoiser")
 
     def forward(self, x_t: Tensor, t: Tensor | int, pose: Tensor, music: Tensor, keep_pose: Tensor | None = None,
                 keep_music: Tensor | None = None) -> Tensor:

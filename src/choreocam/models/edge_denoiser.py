@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from choreocam.core.errors import ConfigError, FormatError
@@ -46,7 +45,7 @@ from choreocam.models.camera_denoiser import (
     MusicFeatureKind,
     RotaryEmbedding,
     RotaryEncoderLayer,
-    sinusoidal_time_embedding,
+    film_decode,
 )
 
 __all__ = [
@@ -310,22 +309,8 @@ class EdgeDenoiser(nn.Module):
         Raises:
             ConfigError: wrong shapes.
         """
-        c = self.config
-        b = cache.batch_size
-        self._check_seq(x_t, c.motion_dim, "x_t", batch=b)
-        t = torch.as_tensor(t, device=x_t.device)
-        if t.ndim == 0:
-            t = t.expand(b)
-        if tuple(t.shape) != (b,):
-            raise ConfigError(f"EdgeDenoiser: t must be a scalar or have shape ({b},), got {tuple(t.shape)}")
-        th = F.mish(self.time_mlp(sinusoidal_time_embedding(t, c.d_model, base=c.time_embedding_base).to(x_t.dtype)))
-        mish_f = F.mish(self.time_cond(th) + cache.hidden)
-        tokens = self.memory_norm(self.time_tokens(th).unflatten(-1, (c.n_time_tokens, c.d_model)))
-        tokens_rot = self.rotary(tokens, offset=c.seq_len)
-        h = self.input_proj(x_t)
-        for layer, k, v in zip(self.decoder, cache.keys, cache.values, strict=True):
-            h = layer(h, mish_f, k, v, tokens_rot, tokens)
-        return self.output_proj(h)
+        self._check_seq(x_t, self.config.motion_dim, "x_t", batch=cache.batch_size)
+        return film_decode(self, x_t, t, cache, name="EdgeDenoiser")
 
     def forward(self, x_t: Tensor, t: Tensor | int, music: Tensor, keep_music: Tensor | None = None) -> Tensor:
         """``denoise(x_t, t, encode_conditions(music, keep_music))``."""
