@@ -351,6 +351,20 @@ class _BaselineBase(nn.Module):
         m = music[:, idx].transpose(0, 1).flatten(0, 1)
         return self.encoder(p, m).unflatten(0, (w, b))
 
+    def _generate_checked(self, pose: Tensor, music: Tensor, seed_camera: Tensor | None, clip: float | None, *,
+                          min_seed: int) -> Tensor:
+        """Check the inputs, then run the subclass's ``_generate`` in eval mode without gradients (the training
+        flag is restored afterwards)."""
+        self._check_song(pose, music, seed_camera, min_seed)
+        clip = _check_clip(clip)
+        was_training = self.training
+        self.eval()
+        try:
+            with torch.no_grad():
+                return self._generate(pose, music, seed_camera, clip)
+        finally:
+            self.train(was_training)
+
     def _param_dtype(self) -> torch.dtype:
         return self.encoder.pose_proj.weight.dtype
 
@@ -412,15 +426,7 @@ class CameraLSTM(_BaselineBase):
         Raises:
             ConfigError: wrong shapes or clip.
         """
-        self._check_song(pose, music, seed_camera, 1)
-        clip = _check_clip(clip)
-        was_training = self.training
-        self.eval()
-        try:
-            with torch.no_grad():
-                return self._generate(pose, music, seed_camera, clip)
-        finally:
-            self.train(was_training)
+        return self._generate_checked(pose, music, seed_camera, clip, min_seed=1)
 
     def _generate(self, pose: Tensor, music: Tensor, seed_camera: Tensor | None, clip: float | None) -> Tensor:
         c = self.config
@@ -626,15 +632,7 @@ class CameraFactAR(_BaselineBase):
         Raises:
             ConfigError: wrong shapes, a seed shorter than ``seed_frames``, or a bad clip.
         """
-        self._check_song(pose, music, seed_camera, self.config.seed_frames)
-        clip = _check_clip(clip)
-        was_training = self.training
-        self.eval()
-        try:
-            with torch.no_grad():
-                return self._generate(pose, music, seed_camera, clip)
-        finally:
-            self.train(was_training)
+        return self._generate_checked(pose, music, seed_camera, clip, min_seed=self.config.seed_frames)
 
     def _generate(self, pose: Tensor, music: Tensor, seed_camera: Tensor | None, clip: float | None) -> Tensor:
         c = self.config
