@@ -124,7 +124,7 @@ def test_cached_branches_equal_separate_forwards(model):
     both = model.denoise(torch.cat([z, z]), torch.cat([t, t]), cache)
     torch.testing.assert_close(both[2:], model(z, t, music, genre), atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(both[:2], model(z, t, music, genre, zeros, zeros), atol=1e-5, rtol=1e-5)
-    assert torch.equal(cache.tokens[0], cache.tokens[1])  # the unconditional rows are one encoding
+    assert cache.short is not None and cache.short.tolist() == [True, True, False, False]
     adapter = LatentDenoiserAdapter(model)
     sampler = DDIMSampler(NoiseSchedule.scaled_linear(), prediction="eps", clip_sample=None, spacing="leading",
                           steps_offset=1, set_alpha_to_one=False)
@@ -135,6 +135,49 @@ def test_cached_branches_equal_separate_forwards(model):
         a = sample(adapter, sampler, (2, 1, 32), **kw)
         b = sample(adapter, sampler, (2, 1, 32), condition_cache=False, batch_branches=False, **kw)
     torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+def test_unconditional_rows_have_no_music_tokens(model):
+    z, t, music = _inputs()
+    genre = torch.tensor([0, 3, -1])
+    keep_m = torch.tensor([True, False, False])
+    keep_g = torch.tensor([True, False, True])  # row 2: music dropped, genre unknown → unconditional
+    eps = model(z, t, music, genre, keep_m, keep_g)
+    # [z_t, time] only: the same whatever the music and its length
+    with torch.no_grad():
+        time = model.time_mlp(timestep_embedding_cos_sin(t, 32))[:, None, :]
+        head = torch.cat([z, time], dim=1) + sinusoidal_positions(2, 32)
+        expected = model._stack(head)
+    torch.testing.assert_close(eps[1:], expected[1:], atol=1e-5, rtol=1e-5)
+    longer = torch.randn(3, 30, 16)
+    torch.testing.assert_close(model(z, t, longer, genre, keep_m, keep_g)[1:], eps[1:], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(eps[0], model(z[:1], t[:1], music[:1], genre[:1])[0], atol=1e-5, rtol=1e-5)
+    # the older behaviour: T null music tokens, so the result depends on T
+    torch.manual_seed(3)
+    old = LatentDenoiser(latent_denoiser_preset("tiny", short_unconditional=False)).eval()
+    assert not torch.allclose(old(z, t, longer, genre, keep_m, keep_g)[1], old(z, t, music, genre, keep_m,
+                                                                             keep_g)[1])
+    # training: both kinds of rows in one batch get gradients
+    model.train()
+    model.zero_grad()
+    model(z, t, music, genre, keep_m, keep_g).square().sum().backward()
+    assert model.time_mlp[0].weight.grad.abs().sum() > 0 and model.music_in.weight.grad.abs().sum() > 0
+    model.zero_grad()
+    model(z, t, music, genre, ~torch.ones(3, dtype=torch.bool), ~torch.ones(3, dtype=torch.bool)).sum().backward()
+    assert model.music_in.weight.grad is None or model.music_in.weight.grad.abs().sum() == 0
+    model.eval()
+
+
+def test_unconditional_flops_and_old_configs():
+    f = latent_denoiser_flops(latent_denoiser_preset("paper"), 200)
+    assert f["denoise_unconditional"] < 0.02 * f["denoise"]
+    g = latent_denoiser_flops(latent_denoiser_preset("paper", short_unconditional=False), 200)
+    assert g["denoise_unconditional"] == g["denoise"]
+    data = latent_denoiser_preset("tiny").to_dict()
+    assert data.pop("short_unconditional") is True
+    assert LatentDenoiserConfig.from_dict(data).short_unconditional is False  # written before the field
+    with pytest.raises(ConfigError, match="short_unconditional needs"):
+        LatentDenoiserConfig(n_genres=0, music_encoder=False, cfg_null=False)
 
 
 def test_release_path_relu_and_no_nulls():

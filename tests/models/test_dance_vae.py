@@ -68,6 +68,34 @@ def test_config_round_trip_and_errors():
         dance_vae_preset("huge")
     with pytest.raises(ConfigError, match="unknown DanceVAEConfig fields"):
         dance_vae_preset("tiny", width=3)
+    with pytest.raises(ConfigError, match="position_init must be"):
+        DanceVAEConfig(position_init="learned")
+    with pytest.raises(ConfigError, match="norm_first must be a bool"):
+        DanceVAEConfig(norm_first=1)
+    with pytest.raises(ConfigError, match="logvar_offset must be a finite"):
+        DanceVAEConfig(logvar_offset=float("nan"))
+
+
+def test_training_speed_options():
+    """Pre-norm layers, sinusoidal position init and the log σ² offset: same parameters, the stated effects."""
+    torch.manual_seed(0)
+    base = dance_vae_preset("tiny")
+    fast = dance_vae_preset("tiny", norm_first=True, position_init="sinusoidal", logvar_offset=-6.0)
+    a, b = DanceVAE(base), DanceVAE(fast)
+    assert [(k, v.shape) for k, v in a.state_dict().items()] == [(k, v.shape) for k, v in b.state_dict().items()]
+    assert all(layer.norm_first for layer in b.encoder.input_blocks)
+    assert not any(layer.norm_first for layer in a.decoder.output_blocks)
+    torch.testing.assert_close(b.decoder_positions[:3, :2], torch.tensor([[0.0, 1.0], [0.8415, 0.5403],
+                                                                            [0.9093, -0.4161]]), atol=1e-4, rtol=0)
+    assert 0 <= float(a.decoder_positions.detach().min()) and float(a.decoder_positions.detach().max()) <= 1  # U(0, 1)
+    x = torch.randn(2, 6, 219)
+    a.eval()  # the offset is a constant, not a parameter:
+    mu_a, lv_a = a.encode(x)
+    c = DanceVAE(dataclasses.replace(base, logvar_offset=-6.0)).eval()
+    c.load_state_dict(a.state_dict())
+    mu_c, lv_c = c.encode(x)
+    torch.testing.assert_close(mu_c, mu_a)
+    torch.testing.assert_close(lv_c, lv_a - 6.0)
 
 
 @pytest.fixture

@@ -32,8 +32,14 @@ per-frame music features ``m (B, T, music_dim)`` and optionally a genre index ``
 **Speed structure.** The music path (the encoder included) depends only on the conditions and the drop
 masks: :meth:`LatentDenoiser.encode_conditions` computes it once into a :class:`MusicCache` and
 :meth:`LatentDenoiser.denoise` runs the time embedding and the 9-layer transformer per step (every token
-attends to every other one, so nothing after the music path can be cached). In eval mode the rows that
-drop both music and genre (identical for every window of one length) are encoded once.
+attends to every other one, so nothing after the music path can be cached).
+
+**Unconditional rows** (``short_unconditional``, our decision: neither the paper nor the release has condition
+dropout): a row that drops every condition — the unconditional branch of classifier-free guidance — has no
+music tokens at all; its sequence is ``[z_t, time]`` (positions 0 … L), in training and in sampling alike. A
+guided step then costs ``(L + 1)/(L + 1 + T)`` more than an unguided one instead of twice as much (T = 200:
+1 %), and the prediction does not depend on T. With ``short_unconditional=False`` those rows carry T null
+music tokens, encoded once in eval mode (they are identical for every window of one length).
 :class:`LatentDenoiserAdapter` is the denoiser protocol of :mod:`choreocam.diffusion.loop`, with
 conditions ``{"music": (B, T, music_dim), "genre": (B,) int64}`` (genre optional).
 """
@@ -102,6 +108,10 @@ class LatentDenoiserConfig:
     """Width of the sinusoidal timestep embedding (the release ties it to its music width, 4800)."""
     cfg_null: bool = True
     """Learned null embeddings for classifier-free guidance (always with ``music_encoder``)."""
+    short_unconditional: bool = True
+    """Rows that drop every condition (music, and genre when the model has one) have no music tokens: their
+    sequence is ``[z_t, time]`` only. False: they carry T null music tokens like any other dropped row (the
+    behaviour of checkpoints written before this field). Only with ``cfg_null``."""
     max_positions: int = 5000
     """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
     layer_norm_eps: float = 1e-5
@@ -117,11 +127,13 @@ class LatentDenoiserConfig:
                 raise ConfigError(f"LatentDenoiserConfig.{name} must be a positive integer, got {value!r}")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
-        for flag in ("music_encoder", "cfg_null"):
+        for flag in ("music_encoder", "cfg_null", "short_unconditional"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         if self.n_genres and not self.music_encoder:
             raise ConfigError("LatentDenoiserConfig: the genre condition needs the music encoder (music_encoder=True)")
+        if self.short_unconditional and not self.cfg_null:
+            raise ConfigError("LatentDenoiserConfig: short_unconditional needs the null embeddings (cfg_null=True)")
         if self.music_encoder and not self.cfg_null:
             raise ConfigError("LatentDenoiserConfig: the music encoder path always has its null embeddings "
                               "(cfg_null=True)")
@@ -163,7 +175,9 @@ class LatentDenoiserConfig:
         unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise FormatError(f"{source}: unknown LatentDenoiserConfig fields {unknown}; written by a newer version?")
-        return cls(**dict(data))
+        fields = dict(data)
+        fields.setdefault("short_unconditional", False)  # written before the field existed: null music tokens
+        return cls(**fields)
 
 
 #: Named architectures. ``paper``: spec §5.2 main stack with the paper's music encoder and 4-genre one-hot
@@ -171,7 +185,7 @@ class LatentDenoiserConfig:
 #: 9 631 744 parameters. ``tiny``: d 32, 2 layers, music encoder 32-d × 1 layer, for CPU tests (music_dim 16).
 LATENT_DENOISER_PRESETS: Mapping[str, LatentDenoiserConfig] = {
     "paper": LatentDenoiserConfig(),
-    "release": LatentDenoiserConfig(n_genres=0, music_encoder=False, cfg_null=False),
+    "release": LatentDenoiserConfig(n_genres=0, music_encoder=False, cfg_null=False, short_unconditional=False),
     "tiny": LatentDenoiserConfig(d_model=32, n_layers=2, n_heads=2, ffn_dim=64, music_dim=16, music_encoder_dim=32,
                                  n_music_encoder_layers=1, music_encoder_heads=2, music_encoder_ffn_dim=64,
                                  time_embed_dim=32),
@@ -225,13 +239,17 @@ class MusicCache:
     """What :meth:`LatentDenoiser.denoise` needs of the conditions: the music tokens with their positions.
 
     Attributes:
-        tokens: ``(N, T, d)`` music tokens, positions ``L + 1 … L + T`` already added (before dropout).
+        tokens: ``(N, T, d)`` music tokens, positions ``L + 1 … L + T`` already added (before dropout); zeros on
+            the ``short`` rows.
         keep_music, keep_genre: ``(N,)`` bool, which rows used the real music / genre.
+        short: ``(N,)`` bool, the rows without music tokens (``short_unconditional``: every condition dropped),
+            or None: none.
     """
 
     tokens: Tensor
     keep_music: Tensor
     keep_genre: Tensor
+    short: Tensor | None = None
 
     @property
     def batch_size(self) -> int:
@@ -241,7 +259,8 @@ class MusicCache:
         """The cache of the rows ``index``."""
         i = index.to(self.tokens.device)
         return MusicCache(self.tokens.index_select(0, i), self.keep_music.index_select(0, i),
-                          self.keep_genre.index_select(0, i))
+                          self.keep_genre.index_select(0, i),
+                          None if self.short is None else self.short.index_select(0, i))
 
 
 class LatentDenoiser(nn.Module):
@@ -380,28 +399,46 @@ class LatentDenoiser(nn.Module):
         kg = self._keep(keep_genre, rows, "keep_genre", dev)
         window = torch.arange(rows, device=dev) % b
         masked = keep_music is not None or keep_genre is not None  # (no data-dependent checks otherwise: meta)
-        if not c.music_encoder:
-            if self.null_music is None and masked and not bool(km.all()):
-                raise ConfigError("LatentDenoiser: this model has no null embeddings (cfg_null=False); it cannot drop "
-                                  "the music")
+        if self.has_genre:
+            no_genre = ~kg if genre is None else (~kg | (genre.index_select(0, window) < 0))
+            both_null = ~km & no_genre
+        else:
+            both_null = ~km
+        if self.null_music is None and masked and not bool(km.all()):
+            raise ConfigError("LatentDenoiser: this model has no null embeddings (cfg_null=False); it cannot drop "
+                              "the music")
+        short = both_null if c.short_unconditional and masked and bool(both_null.any()) else None
+        if short is not None:  # music tokens only for the other rows
+            rest = (~short).nonzero().squeeze(-1)
+            tokens = music.new_zeros(rows, n, c.d_model)
+            if rest.numel():
+                part = self._music_tokens(music, genre, km.index_select(0, rest), kg.index_select(0, rest),
+                                          window.index_select(0, rest), dedupe=None)
+                tokens = tokens.index_copy(0, rest, part)
+        else:
+            tokens = self._music_tokens(music, genre, km, kg, window, dedupe=both_null if masked else None)
+        pos = self._positions(c.n_latent_tokens + 1, n, c.d_model, self.positions).to(tokens.dtype)
+        tokens = tokens + pos if short is None else torch.where(short[:, None, None], tokens, tokens + pos)
+        return MusicCache(tokens=tokens, keep_music=km, keep_genre=kg, short=short)
+
+    def _music_tokens(self, music: Tensor, genre: Tensor | None, km: Tensor, kg: Tensor, window: Tensor,
+                      dedupe: Tensor | None) -> Tensor:
+        """(N, T, d) music tokens of the rows ``window`` (no positions); ``dedupe`` marks rows that are all equal
+        (music and genre dropped), encoded once in eval mode."""
+        if not self.config.music_encoder:
             tokens = self.music_proj(F.relu(music)).index_select(0, window)
             if self.null_music is not None:
                 tokens = torch.where(km[:, None, None], tokens, self.null_music.to(tokens.dtype))
-        else:
-            h = self._encoder_input(music, genre, km, kg, window)
-            no_genre = ~kg if genre is None else (~kg | (genre.index_select(0, window) < 0))
-            both_null = ~km & (no_genre if self.has_genre else torch.ones_like(km))
-            if self.training or not masked or not bool(both_null.any()) or int(both_null.sum()) == 1:
-                tokens = self._run_encoder(h)
-            else:  # the unconditional rows are all equal: encode one of them
-                rest = (~both_null).nonzero().squeeze(-1)
-                first = both_null.nonzero()[:1].squeeze(-1)
-                enc = self._run_encoder(torch.cat([h.index_select(0, rest), h.index_select(0, first)]))
-                order = torch.full((rows,), rest.shape[0], dtype=torch.long, device=dev)
-                order[rest] = torch.arange(rest.shape[0], device=dev)
-                tokens = enc.index_select(0, order)
-        pos = self._positions(c.n_latent_tokens + 1, n, c.d_model, self.positions).to(tokens.dtype)
-        return MusicCache(tokens=tokens + pos, keep_music=km, keep_genre=kg)
+            return tokens
+        h = self._encoder_input(music, genre, km, kg, window)
+        if self.training or dedupe is None or int(dedupe.sum()) <= 1:
+            return self._run_encoder(h)
+        rest = (~dedupe).nonzero().squeeze(-1)  # the unconditional rows are all equal: encode one of them
+        first = dedupe.nonzero()[:1].squeeze(-1)
+        enc = self._run_encoder(torch.cat([h.index_select(0, rest), h.index_select(0, first)]))
+        order = torch.full((h.shape[0],), rest.shape[0], dtype=torch.long, device=h.device)
+        order[rest] = torch.arange(rest.shape[0], device=h.device)
+        return enc.index_select(0, order)
 
     # -- denoising -----------------------------------------------------------------------------------
     def denoise(self, z_t: Tensor, t: Tensor | int, cache: MusicCache) -> Tensor:
@@ -429,10 +466,22 @@ class LatentDenoiser(nn.Module):
         time = self.time_mlp(timestep_embedding_cos_sin(t, c.time_embed_dim).to(z_t.dtype))[:, None, :]
         head = torch.cat([z_t, time], dim=1) + self._positions(0, c.n_latent_tokens + 1, c.d_model,
                                                                 self.positions).to(z_t.dtype)
-        x = self.dropout(torch.cat([head, cache.tokens.to(z_t.dtype)], dim=1))
+        short = None if cache.short is None else cache.short.to(z_t.device)
+        if short is None or not bool(short.any()):
+            return self._stack(torch.cat([head, cache.tokens.to(z_t.dtype)], dim=1))
+        full, part = (~short).nonzero().squeeze(-1), short.nonzero().squeeze(-1)
+        out = z_t.new_zeros(z_t.shape).index_copy(0, part, self._stack(head.index_select(0, part)))
+        if full.numel():
+            seq = torch.cat([head.index_select(0, full), cache.tokens.index_select(0, full).to(z_t.dtype)], dim=1)
+            out = out.index_copy(0, full, self._stack(seq))
+        return out
+
+    def _stack(self, x: Tensor) -> Tensor:
+        """Dropout, the main transformer stack, the latent tokens of its output."""
+        x = self.dropout(x)
         for layer in self.layers:
             x = layer(x)
-        return x[:, : c.n_latent_tokens]
+        return x[:, : self.config.n_latent_tokens]
 
     def forward(self, z_t: Tensor, t: Tensor | int, music: Tensor, genre: Tensor | None = None,
                 keep_music: Tensor | None = None, keep_genre: Tensor | None = None) -> Tensor:
@@ -484,9 +533,12 @@ class LatentDenoiserAdapter:
 
 
 def latent_denoiser_flops(config: LatentDenoiserConfig, n_frames: int) -> dict[str, int]:
-    """FLOPs of one ``n_frames``-window at batch 1: ``{"encode", "denoise", "forward"}`` (meta device).
+    """FLOPs of one ``n_frames``-window at batch 1: ``{"encode", "denoise", "forward", "denoise_unconditional"}``
+    (meta device).
 
-    ``encode`` is the music path (once per sample), ``denoise`` one step, ``forward`` their sum.
+    ``encode`` is the music path (once per sample), ``denoise`` one conditional step, ``forward`` their sum;
+    ``denoise_unconditional`` one step of a row that drops every condition (with ``short_unconditional`` its
+    sequence has no music tokens; otherwise it equals ``denoise``).
 
     Raises:
         ConfigError: not a config or a bad frame count.
@@ -501,9 +553,17 @@ def latent_denoiser_flops(config: LatentDenoiserConfig, n_frames: int) -> dict[s
         model = LatentDenoiser(config).eval()  # grad mode on: PyTorch's fused path (not counted) stays off
         music = torch.zeros(1, n_frames, config.music_dim)
         z = torch.zeros(1, *config.latent_shape)
+        t = torch.zeros(1, dtype=torch.long)
         with FlopCounterMode(display=False) as enc:
             cache = model.encode_conditions(music)  # the null genre costs what a real one does
         with FlopCounterMode(display=False) as den:
-            model.denoise(z, torch.zeros(1, dtype=torch.long), cache)
+            model.denoise(z, t, cache)
+        if config.short_unconditional:  # the time MLP and the stack over [z_t, time]
+            with FlopCounterMode(display=False) as unc:
+                model.time_mlp(timestep_embedding_cos_sin(t, config.time_embed_dim))
+                model._stack(torch.zeros(1, config.n_latent_tokens + 1, config.d_model))
+            u = int(unc.get_total_flops())
+        else:
+            u = int(den.get_total_flops())
     e, d = int(enc.get_total_flops()), int(den.get_total_flops())
-    return {"encode": e, "denoise": d, "forward": e + d}
+    return {"encode": e, "denoise": d, "forward": e + d, "denoise_unconditional": u}

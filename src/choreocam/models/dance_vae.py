@@ -7,10 +7,12 @@ the release trains on the 216 rotation channels only) and a ``(B, T)`` validity 
 Encoder
   1. ``h = Linear(input_dim → d)(x)``.
   2. Prepend ``2L`` learned distribution tokens (N(0, 1) init): the first ``L`` become μ, the next ``L`` log σ².
-  3. Add the first ``T + 2L`` rows of a learned position table (``max_positions × d``, U(0, 1) init).
+  3. Add the first ``T + 2L`` rows of a learned position table (``max_positions × d``, U(0, 1) init, or the
+     sin/cos table with ``position_init="sinusoidal"``).
   4. Skip stack (below) of post-norm encoder layers with a key-padding mask (the distribution tokens are
      always visible), final LayerNorm.
-  5. ``μ = out[:, :L]``, ``log σ² = out[:, L:2L]``; :meth:`DanceVAE.sample` draws ``z = μ + exp(½ log σ²)·ε``.
+  5. ``μ = out[:, :L]``, ``log σ² = out[:, L:2L] + logvar_offset`` (0 in the release); :meth:`DanceVAE.sample`
+     draws ``z = μ + exp(½ log σ²)·ε``.
 
 Decoder
   1. Queries: zeros ``(B, T, d)`` plus the first ``T`` rows of a second learned position table.
@@ -24,7 +26,8 @@ block's output is pushed on a stack; before each output block the current state 
 popped input-block output and mapped back by ``Linear(2d → d)``. Every matrix inside a stack (attention
 projections, FFN and skip Linears) is Xavier-uniform initialised; the input and output Linears keep
 PyTorch's default initialisation. Layers: d model width, ``n_heads`` heads, FFN ``ffn_dim``, GELU,
-dropout everywhere, LayerNorm after every residual sum (post-norm, DETR / ``normalize_before: false``).
+dropout everywhere, LayerNorm after every residual sum (post-norm, DETR / ``normalize_before: false``; pre-norm
+with ``norm_first``, which trains faster at small budgets).
 
 With ``L > 1`` (long windows: more information than one 256-d token) the decoder's memory gets a
 learned ``L × d`` position table (N(0, 0.02²) init) so that the latent tokens are ordered; with ``L = 1``
@@ -49,6 +52,7 @@ import torch
 from torch import Tensor, nn
 
 from choreocam.core.errors import ConfigError, FormatError
+from choreocam.models.dance_denoiser import sinusoidal_positions
 
 __all__ = [
     "DANCE_VAE_PRESETS",
@@ -87,8 +91,28 @@ class DanceVAEConfig:
     """Rows of each learned position table: windows may have up to ``max_positions − 2L`` frames."""
     layer_norm_eps: float = 1e-5
     """Epsilon of every LayerNorm."""
+    position_init: str = "uniform"
+    """Initial values of both learned position tables: ``"uniform"`` U(0, 1) (the release) or ``"sinusoidal"``
+    (the fixed sin/cos table, still learned), which gives the decoder's zero queries a smooth time code to start
+    from."""
+    norm_first: bool = False
+    """Pre-norm layers (LayerNorm before each sub-block) instead of the release's post-norm ones."""
+    logvar_offset: float = 0.0
+    """Constant added to the encoder's log σ² token (0: the release). A negative offset starts the posterior
+    narrow (−6: σ ≈ 0.05 instead of ≈ 1): the final LayerNorm normalises the μ and log σ² tokens alike, so
+    without it σ shrinks only as fast as the LayerNorm's bias can move, thousands of steps."""
 
     def __post_init__(self) -> None:
+        if self.position_init not in ("uniform", "sinusoidal"):
+            raise ConfigError(f"DanceVAEConfig.position_init must be 'uniform' or 'sinusoidal', "
+                              f"got {self.position_init!r}")
+        if self.position_init == "sinusoidal" and self.d_model % 2:
+            raise ConfigError(f"DanceVAEConfig: sinusoidal positions need an even d_model, got {self.d_model}")
+        if not isinstance(self.norm_first, bool):
+            raise ConfigError(f"DanceVAEConfig.norm_first must be a bool, got {self.norm_first!r}")
+        off = self.logvar_offset
+        if not (isinstance(off, int | float) and not isinstance(off, bool) and math.isfinite(off)):
+            raise ConfigError(f"DanceVAEConfig.logvar_offset must be a finite number, got {off!r}")
         for name in ("input_dim", "d_model", "n_layers", "n_heads", "ffn_dim", "n_latent_tokens", "max_positions"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -245,19 +269,26 @@ class DanceVAE(nn.Module):
 
         def layer_args() -> dict[str, Any]:
             return dict(d_model=d, nhead=c.n_heads, dim_feedforward=c.ffn_dim, dropout=c.dropout,
-                        activation="gelu", layer_norm_eps=c.layer_norm_eps, batch_first=True, norm_first=False)
+                        activation="gelu", layer_norm_eps=c.layer_norm_eps, batch_first=True,
+                        norm_first=c.norm_first)
 
         self.input_proj = nn.Linear(c.input_dim, d)
         self.dist_tokens = nn.Parameter(torch.randn(2 * c.n_latent_tokens, d))
-        self.encoder_positions = nn.Parameter(torch.rand(c.max_positions, d))
+        self.encoder_positions = nn.Parameter(self._position_table())
         self.encoder = SkipStack([nn.TransformerEncoderLayer(**layer_args()) for _ in range(c.n_layers)], d,
                                  eps=c.layer_norm_eps)
-        self.decoder_positions = nn.Parameter(torch.rand(c.max_positions, d))
+        self.decoder_positions = nn.Parameter(self._position_table())
         self.latent_positions = (nn.Parameter(0.02 * torch.randn(c.n_latent_tokens, d))
                                  if c.n_latent_tokens > 1 else None)
         self.decoder = SkipStack([nn.TransformerDecoderLayer(**layer_args()) for _ in range(c.n_layers)], d,
                                  eps=c.layer_norm_eps)
         self.output_proj = nn.Linear(d, c.input_dim)
+
+    def _position_table(self) -> Tensor:
+        c = self.config
+        if c.position_init == "uniform":
+            return torch.rand(c.max_positions, c.d_model)
+        return sinusoidal_positions(c.max_positions, c.d_model)
 
     # -- validation ---------------------------------------------------------------------------------
     def _check_motion(self, x: Tensor) -> None:
@@ -302,7 +333,8 @@ class DanceVAE(nn.Module):
         tokens = tokens + self.encoder_positions[: n + n_dist].to(h.dtype)
         pad = torch.cat([torch.zeros(b, n_dist, dtype=torch.bool, device=x.device), ~valid], dim=1)
         out = self.encoder(tokens, src_key_padding_mask=pad)
-        return out[:, : c.n_latent_tokens], out[:, c.n_latent_tokens: n_dist]
+        logvar = out[:, c.n_latent_tokens: n_dist]
+        return out[:, : c.n_latent_tokens], logvar + c.logvar_offset if c.logvar_offset else logvar
 
     @staticmethod
     def sample(mu: Tensor, logvar: Tensor, *, generator: torch.Generator | None = None) -> Tensor:

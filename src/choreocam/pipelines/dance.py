@@ -133,7 +133,8 @@ class DanceGenerationOptions:
         seed: seed of the torch generator (the only randomness).
         window: frames per window (None: EDGE's ``seq_len``; latent: from the checkpoint, else 240 at ≥ 40 fps
             — AIST++'s 4 s at 60 fps — and 200 below — ChoreoSpectrum3D's 10 s at 20 fps).
-        overlap: frames shared by consecutive windows (None: half a window, EDGE's 75 of 150).
+        overlap: frames shared by consecutive windows (None: EDGE half a window, its 75 of 150; the latent model a
+            quarter — its windows are long, 2.5 s of 10 s at 20 fps, and each one costs a full sequence).
         inpaint: in-paint the overlaps during sampling (False: independent windows, only the cross-fade).
         inpaint_every: latent model: project the overlaps at every this-many-th step …
         inpaint_until: … among the first this fraction of the steps (EDGE in-paints after every step).
@@ -424,6 +425,7 @@ class _EdgeFamily:
                               f"options.window={options.window}")
         self.model, self.normalizer, self.options = model, normalizer, options
         self.window, self.music_dim, self.layout, self.dim = c.seq_len, c.music_dim, EDGE_151, EDGE_151.dim
+        self.default_overlap = c.seq_len // 2
 
     def encode_reference(self, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
         raw = np.asarray(encode_edge151(rot, trans, rotation_format="matrix"), np.float32)
@@ -472,6 +474,7 @@ class _LatentFamily:
             raise ConfigError(f"generate_dance: window={w} frames exceeds the VAE's {vae.max_frames}")
         self.model, self.normalizer, self.options = model, normalizer, options
         self.window, self.music_dim, self.layout = w, model.denoiser.config.music_dim, ENCHANTDANCE_219
+        self.default_overlap = w // 4
         self.dim = vae.input_dim
 
     def encode_reference(self, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
@@ -645,7 +648,7 @@ def _run(model: Any, normalizer: Any, music: Any, *, fps: Any, genre: Any, optio
     music_a = _check_music(music, fam.music_dim)
     n = music_a.shape[0]
     win = fam.window
-    overlap = win // 2 if options.overlap is None else options.overlap
+    overlap = fam.default_overlap if options.overlap is None else options.overlap
     if overlap >= win:
         raise ConfigError(f"overlap={overlap} must be shorter than the window ({win} frames)")
     total = max(n, win)

@@ -19,7 +19,9 @@ engine.
   left out of the optimizer (the engine optimises the parameters with ``requires_grad`` only). Targets are
   sampled latents z₀ = μ + σ·ε of the frozen encoder; t ~ U{0 … T−1}; the scaled-linear schedule
   (0.00085 → 0.012); ε-prediction, MSE. Condition dropout (classifier-free guidance; the release has none):
-  music and genre dropped independently with ``music_drop`` / ``genre_drop`` (0.1 each).
+  music and genre dropped independently with ``music_drop`` / ``genre_drop`` (0.1 each), and both together with
+  ``null_drop`` (0.1): the rows guidance uses as its unconditional branch (no music tokens with the denoiser's
+  ``short_unconditional``).
 * :class:`EdgeTask` (§6.2): x₀-prediction on the min–max normalised 151-d vectors, cosine schedule, music
   dropped with p = 0.25, ``L = 0.636·L_simple + 2.964·L_vel + 0.646·L_FK + 10.942·L_foot``: L_simple = MSE
   over all 151 channels, L_vel = MSE of frame differences of channels 4–150, L_FK = MSE of FK joints from
@@ -372,6 +374,9 @@ class LatentTaskConfig:
     """Probability of dropping the music of a window (classifier-free guidance)."""
     genre_drop: float = 0.1
     """Probability of dropping the genre of a window (ignored without a genre condition)."""
+    null_drop: float = 0.1
+    """Probability of dropping music and genre together (on top of the two independent drops): the
+    unconditional branch of guidance gets ``null_drop + (1 − null_drop)·music_drop·genre_drop`` of the rows."""
     genre_map: tuple[int, ...] | None = None
     """Dataset genre index → model genre index (−1: unknown), e.g. :func:`aistpp_genre_map`; None: identity."""
     latent_target: Literal["sample", "mean"] = "sample"
@@ -388,9 +393,11 @@ class LatentTaskConfig:
                 raise ConfigError(f"LatentTaskConfig.{name} must be in (0, 1), got {b!r}")
         _check_prob(self.music_drop, "LatentTaskConfig.music_drop")
         _check_prob(self.genre_drop, "LatentTaskConfig.genre_drop")
-        if (self.music_drop > 0 or (self.genre_drop > 0 and self.denoiser.n_genres)) and not self.denoiser.cfg_null:
+        _check_prob(self.null_drop, "LatentTaskConfig.null_drop")
+        dropping = self.music_drop > 0 or self.null_drop > 0 or (self.genre_drop > 0 and self.denoiser.n_genres)
+        if dropping and not self.denoiser.cfg_null:
             raise ConfigError("LatentTaskConfig: condition dropout needs a denoiser with null embeddings "
-                              "(cfg_null=True); set music_drop=0 and genre_drop=0 for the release variant")
+                              "(cfg_null=True); set music_drop, genre_drop and null_drop to 0 for the release variant")
         if self.genre_map is not None:
             g = self.denoiser.n_genres
             if not isinstance(self.genre_map, tuple) or not self.genre_map or any(
@@ -510,6 +517,9 @@ class LatentDiffusionTask(nn.Module):
         z_t = self.schedule.add_noise(z0, noise, t)
         drops = {"music": c.music_drop, "genre": c.genre_drop} if den.has_genre else {"music": c.music_drop}
         keep = condition_keep_masks(b, drops, generator=None, device=dev)
+        if c.null_drop > 0:
+            some = condition_keep_masks(b, {"any": c.null_drop}, generator=None, device=dev)["any"]
+            keep = {k: v & some for k, v in keep.items()}
         eps_hat = den(z_t, t.to(dev), music, self._genres(genre, b, dev), keep["music"], keep.get("genre"))
         mse = F.mse_loss(eps_hat, noise)
         metrics = {"t_mean": t.float().mean().to(dev) / c.num_train_timesteps, "latent_std": z0.std().detach()}
