@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import statistics
 import time
@@ -93,7 +94,8 @@ def _latent(case: Case, song_s: float, steps: int, music_dim: int, options: Danc
         generate_dance(model, None, music, fps=case.fps, genre="pop", options=opts,
                        progress=lambda k, n: stamps.append(time.perf_counter()))
     total_run = time.perf_counter() - t0
-    n_proj = sum(1 for k in range(steps) if k % opts.inpaint_every == 0 and k < opts.inpaint_until * steps)
+    first = math.floor(opts.inpaint_from * steps)
+    n_proj = sum(1 for k in range(steps) if k % opts.inpaint_every == 0 and first <= k < opts.inpaint_until * steps)
     f = latent_denoiser_flops(den_cfg, case.frames)
     v = dance_vae_flops(vae_cfg, case.frames)
     step_flops = b * (f["denoise"] + f["denoise_unconditional"])  # conditional rows + short unconditional rows
@@ -167,8 +169,9 @@ def main() -> None:
     edge = next((r for r in rows if r.case.family == "edge"), None)
     song = args.song_seconds
     print(f"\n{song:.0f}-s song, latent {args.latent_steps} steps run, EDGE {args.edge_steps} -> {FULL_STEPS}, "
-          f"guidance w={GUIDANCE}, latent in-painting every {options.inpaint_every} steps of the first "
-          f"{options.inpaint_until:.0%}, torch threads {torch.get_num_threads()}, "
+          f"guidance w={GUIDANCE}, latent in-painting at every {options.inpaint_every}. step from "
+          f"{options.inpaint_from:.0%} to {options.inpaint_until:.0%} of the steps, torch threads "
+          f"{torch.get_num_threads()}, "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '-')}, load average {load0[0]:.2f} before / "
           f"{load1[0]:.2f} after")
     head = (f"{'model':32s} {'win':>4s} {'rows':>5s} {'1st s':>7s} {'s/step':>8s} {'proj':>5s} {'total s':>9s} "

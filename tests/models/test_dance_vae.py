@@ -79,8 +79,8 @@ def test_config_round_trip_and_errors():
 def test_training_speed_options():
     """Pre-norm layers, sinusoidal position init and the log σ² offset: same parameters, the stated effects."""
     torch.manual_seed(0)
-    base = dance_vae_preset("tiny")
-    fast = dance_vae_preset("tiny", norm_first=True, position_init="sinusoidal", logvar_offset=-6.0)
+    base = dance_vae_preset("tiny", norm_first=False, position_init="uniform", logvar_offset=0.0)
+    fast = dance_vae_preset("tiny")  # pre-norm, sinusoidal init, offset −6
     a, b = DanceVAE(base), DanceVAE(fast)
     assert [(k, v.shape) for k, v in a.state_dict().items()] == [(k, v.shape) for k, v in b.state_dict().items()]
     assert all(layer.norm_first for layer in b.encoder.input_blocks)

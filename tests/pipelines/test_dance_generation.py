@@ -136,9 +136,14 @@ def test_latent_overlap_projection_removes_the_seams():
     without = generate_dance(m, None, music, fps=20, options=DanceGenerationOptions(inpaint=False, **opts))
     default = generate_dance(m, None, music, fps=20, options=DanceGenerationOptions(**opts))
     every = generate_dance(m, None, music, fps=20,
-                           options=DanceGenerationOptions(inpaint_every=1, inpaint_until=1.0, **opts))
+                           options=DanceGenerationOptions(inpaint_every=1, inpaint_from=0, inpaint_until=1.0, **opts))
+    early = generate_dance(m, None, music, fps=20,
+                           options=DanceGenerationOptions(inpaint_every=2, inpaint_from=0, inpaint_until=0.5, **opts))
     assert every.overlap_error < 0.2 * without.overlap_error
-    assert default.overlap_error < without.overlap_error
+    assert default.overlap_error < without.overlap_error  # the last step only (⌊0.9 · 6⌋ = 5)
+    assert early.overlap_error != default.overlap_error
+    with pytest.raises(ConfigError, match="inpaint_from must be in"):
+        DanceGenerationOptions(inpaint_from=1.5)
 
 
 def test_stitch_slerps_and_crossfades():

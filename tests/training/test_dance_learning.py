@@ -17,18 +17,19 @@ seen in training). Three checks, each printing its table (``pytest -s``) with th
    held-out song) as that genre more often than the same songs' null-genre generations, which are rated
    against the same requests (chance = 1/4 when the null-genre dance follows only the music).
 
-Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off.
-Measured while developing (300–400 VAE steps, 2 loaded cores): the held-out error stays at ≈ 0.75–0.85 × the
-variation whatever the learning rate (5e-4 … 2e-3), position-table init (U(0, 1) or sinusoids), posterior noise
-(log σ² bias −4 / −7) or latent tokens (1, 4, 8, 20): the train loss is still falling slowly (z-scored MSE
-≈ 0.33), i.e. the budget, not a bug, limits it — see the helper's report.
+Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off; a
+32-minute dataset with train windows every 4 frames (about 6000). The VAE is the ``tiny`` preset widened to
+d 64 with 4 latent tokens (256 numbers, the paper's latent size) and its small-budget options (pre-norm,
+sinusoidal position init, log σ² offset −6). Found while developing: with the release's post-norm layers,
+U(0, 1) position tables and no offset, the VAE stays at ≈ 0.7 of the variation after 1500 steps (σ stays ≈ 1:
+the final LayerNorm shares its bias between μ and log σ², which Adam moves by ~lr per step); with 236 train
+windows (8 minutes, stride 12) it could not generalise (PCA with 256 components: 0.39).
 Sizes: 20 fps (every 3rd 60-fps frame, ChoreoSpectrum3D's rate) and 80-frame (4-s) windows keep the CPU
-cost down; dropout is off in both models (few steps: dropout only slows convergence here).
+cost down.
 """
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 
@@ -60,25 +61,30 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-# Issue 10 §6 is open: at these CPU budgets the tiny VAE reaches 0.77 of the data's variation (target < 0.3) and the
-# BAS / genre margins are within noise, so CI does not run these (pytest -m open_issue runs them, ~6 min).
-pytestmark = [pytest.mark.open_issue, pytest.mark.timeout(1800)]
+# The VAE check passes and runs in CI's slow suite (~8 min). The two generation checks (issue 10 §6) do not pass yet
+# at CPU budgets (the denoiser learns the songs' style but not their beats, and ignores the genre one-hot), so they
+# are marked open_issue (``pytest -m open_issue`` runs them, ~15 min).
+pytestmark = [pytest.mark.timeout(3600)]
 
 SEED = 0
 GENRES = ("KR", "WA", "HO", "JB")  # distinct vocabularies (synth/smpl_dance.py GENRES)
 FPS = 20.0
 FRAMES = 80  # 4 s
-TRAIN_STRIDE = 12
+TRAIN_STRIDE = 4
 TEST_STRIDE = 40
-MINUTES = 8.0  # synthetic motion in all splits
+MINUTES = 32.0  # synthetic motion in all splits
 D_MODEL = 64
-N_LATENT = 1
-VAE_STEPS = 900
-LATENT_STEPS = 400
+N_LATENT = 4
+VAE_STEPS = 2500
+LATENT_STEPS = 1500
 BATCH = 32
 LR = 2e-3
 SAMPLE_STEPS = 50
 GUIDANCE = 2.0
+MUSIC_DROP = 0.3  # rows that keep only the genre: where the model learns to use it (genres and songs co-vary)
+GENRE_DROP = 0.1
+NULL_DROP = 0.1
+LATENT_TARGET = "sample"
 
 
 def _protocol(stride: int) -> AistppProtocol:
@@ -118,8 +124,8 @@ def _bas(joints: np.ndarray, beat_sets: list[np.ndarray]) -> float:
     return float(np.mean([beat_align_score(j, b, fps=FPS) for j, b in zip(joints, beat_sets, strict=True)]))
 
 
-def run_experiment(workdir: Path, seed: int = SEED) -> dict:
-    """Build the data, train both models, generate and score; returns every number the checks use."""
+def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
+    """Build the data and train the VAE; score its held-out reconstruction."""
     t_start = time.perf_counter()
     timings = {}
     root = workdir / "aistpp"
@@ -147,15 +153,29 @@ def run_experiment(workdir: Path, seed: int = SEED) -> dict:
     j_gt, j_rec = _joints(x), _joints(x_rec)
     rec_err = float(np.linalg.norm(j_gt - j_rec, axis=-1).mean()) * 100
     variation = float(np.linalg.norm(j_gt - j_gt.reshape(-1, 24, 3).mean(axis=0), axis=-1).mean()) * 100
+    timings["total"] = time.perf_counter() - t_start
+    return {"rec_err_cm": rec_err, "variation_cm": variation, "timings": timings, "n_train": len(train),
+            "n_test": len(test), "root": root, "train": train, "test": test, "norm": norm, "vae": vae, "tb": tb,
+            "j_gt": j_gt, "code_of": code_of, "genre_map": genre_map}
 
+
+def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
+    """Train the latent denoiser on the VAE of :func:`run_vae_experiment`, generate for the held-out songs and
+    score BAS and genre."""
+    root, train, test, norm, vae, tb, j_gt = (v[k] for k in ("root", "train", "test", "norm", "vae", "tb", "j_gt"))
+    code_of, genre_map = v["code_of"], v["genre_map"]
+    t_start = time.perf_counter()
+    timings = {}
     # 2. the latent denoiser on top (genre-conditioned; music and genre dropped for guidance)
     t0 = time.perf_counter()
     torch.manual_seed(seed + 1)
     den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, n_latent_tokens=N_LATENT, ffn_dim=2 * D_MODEL,
-                                     music_dim=35, n_genres=len(GENRES), dropout=0.0, music_encoder_dim=D_MODEL,
-                                     music_encoder_ffn_dim=2 * D_MODEL, time_embed_dim=D_MODEL)
-    lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=0.2,
-                                                    genre_drop=0.2), vae, normalizer=norm)
+                                     n_layers=4, music_dim=35, n_genres=len(GENRES), dropout=0.0,
+                                     music_encoder_dim=D_MODEL, music_encoder_ffn_dim=2 * D_MODEL,
+                                     time_embed_dim=D_MODEL)
+    lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=MUSIC_DROP,
+                                                    genre_drop=GENRE_DROP, null_drop=NULL_DROP,
+                                                    latent_target=LATENT_TARGET), vae, normalizer=norm)
     res = fit(lat_task, DanceWindowBatches(train), None, _train_cfg(LATENT_STEPS, seed), workdir / "latent")
     model = res.task.model.eval()
     timings["latent"] = time.perf_counter() - t0
@@ -206,18 +226,28 @@ def run_experiment(workdir: Path, seed: int = SEED) -> dict:
              "null_own_rate": float(np.mean(pred_null == own.numpy())),
              "per_genre": [float(np.mean(pred_req[y_req == k] == k)) for k in range(g)]}
     timings["total"] = time.perf_counter() - t_start
-    return {"rec_err_cm": rec_err, "variation_cm": variation, "bas": bas, "genre": genre, "timings": timings,
-            "n_train": len(train), "n_test": n}
+    return {"bas": bas, "genre": genre, "timings": timings, "n_test": n}
+
+
+def run_experiment(workdir: Path, seed: int = SEED) -> dict:
+    """Both parts; returns every number the checks use."""
+    v = run_vae_experiment(workdir, seed)
+    return {**v, **run_generation_experiment(workdir, v, seed), "vae_timings": v["timings"]}
 
 
 @pytest.fixture(scope="module")
-def experiment():
-    with tempfile.TemporaryDirectory() as tmp:
-        yield run_experiment(Path(tmp))
+def vae_experiment(tmp_path_factory):
+    return run_vae_experiment(tmp_path_factory.mktemp("dance_vae"))
 
 
-def test_vae_reconstructs_held_out_windows(experiment):
-    e = experiment
+@pytest.fixture(scope="module")
+def experiment(vae_experiment, tmp_path_factory):
+    return run_generation_experiment(tmp_path_factory.mktemp("dance_latent"), vae_experiment)
+
+
+@pytest.mark.slow
+def test_vae_reconstructs_held_out_windows(vae_experiment):
+    e = vae_experiment
     ratio = e["rec_err_cm"] / e["variation_cm"]
     print(f"\n[VAE] {e['n_train']} train / {e['n_test']} held-out windows; timings (s) "
           f"{ {k: round(v, 1) for k, v in e['timings'].items()} }")
@@ -227,6 +257,7 @@ def test_vae_reconstructs_held_out_windows(experiment):
     assert ratio < 0.3
 
 
+@pytest.mark.open_issue
 def test_generated_dances_follow_their_songs_beats(experiment):
     b = experiment["bas"]
     print(f"\n[BAS] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
@@ -236,6 +267,7 @@ def test_generated_dances_follow_their_songs_beats(experiment):
     assert b["gen_own"] > b["gen_shuffled"]
 
 
+@pytest.mark.open_issue
 def test_genre_condition_produces_the_genres_vocabulary(experiment):
     r = experiment["genre"]
     print(f"\n[genre] classifier: train acc {r['train_acc']:.3f}, GT held-out acc {r['gt_test_acc']:.3f} (GT row)")

@@ -163,10 +163,13 @@ class DanceVAEConfig:
 
 
 #: Named architectures. ``paper``: spec §5.1 on the 219-d vector (d 256, 9 = 4 + 1 + 4 layers, 4 heads, FFN
-#: 1024, one latent token). ``tiny``: d 32, 3 = 1 + 1 + 1 layers, 2 heads, FFN 64, for CPU tests.
+#: 1024, one latent token), the release's post-norm layers and U(0, 1) position tables. ``tiny``: d 32,
+#: 3 = 1 + 1 + 1 layers, 2 heads, FFN 64, for CPU tests and CPU-budget runs, with the options that make it train
+#: in hundreds instead of thousands of steps: pre-norm, sinusoidal position init, log σ² offset −6.
 DANCE_VAE_PRESETS: Mapping[str, DanceVAEConfig] = {
     "paper": DanceVAEConfig(),
-    "tiny": DanceVAEConfig(d_model=32, n_layers=3, n_heads=2, ffn_dim=64),
+    "tiny": DanceVAEConfig(d_model=32, n_layers=3, n_heads=2, ffn_dim=64, norm_first=True,
+                           position_init="sinusoidal", logvar_offset=-6.0),
 }
 
 

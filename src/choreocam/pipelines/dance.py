@@ -17,8 +17,11 @@ condition cache is sliced per chunk), so chunking never changes the result.
   estimate x̂₀ is projected (``project_x0`` of :func:`~choreocam.diffusion.loop.sample`): decode the x̂₀ of
   all windows (one batch), copy every shared frame from its earliest window (normalised motion), re-encode
   the changed windows with the VAE (the mean μ) and step from that latent. This runs at the steps
-  ``k % inpaint_every == 0`` with ``k < inpaint_until · steps`` (default: every 2nd step of the first
-  80 %), which bounds the cost to about ``0.4 · steps`` VAE round trips.
+  ``k % inpaint_every == 0`` with ``⌊inpaint_from · steps⌋ ≤ k < inpaint_until · steps``; the default is each
+  of the last 10 % of the steps (5 VAE round trips at 50 steps). Early projections are undone by the steps
+  after them: with a trained tiny model on a 60-s synthetic song (4-s windows, 1-s overlaps) the windows
+  disagreed on their overlaps by 18.7 cm of joint position without in-painting, 16.2 cm with every 2nd of
+  the first 80 % of the steps (20 round trips), 8.9 cm with the last 10 % (5) and 4.9 cm with all 50.
 
 **Stitching.** The windows are decoded to SMPL (local rotations projected to SO(3), y-up), then the root
 translation is cross-faded linearly over every overlap and the rotations are slerped with the same
@@ -137,7 +140,9 @@ class DanceGenerationOptions:
             quarter — its windows are long, 2.5 s of 10 s at 20 fps, and each one costs a full sequence).
         inpaint: in-paint the overlaps during sampling (False: independent windows, only the cross-fade).
         inpaint_every: latent model: project the overlaps at every this-many-th step …
-        inpaint_until: … among the first this fraction of the steps (EDGE in-paints after every step).
+        inpaint_until: … among the first this fraction of the steps (EDGE in-paints after every step) …
+        inpaint_from: … from this fraction of the steps on (0: from the first step). Default: every one of the
+            last 10 % of the steps (5 of 50), measured best per cost (see the module docstring).
         max_batch: most rows (windows × guidance branches) per network forward pass and per VAE call; more are
             run in chunks of the same sampling batch (same result, bounded memory).
     """
@@ -150,8 +155,9 @@ class DanceGenerationOptions:
     window: int | None = None
     overlap: int | None = None
     inpaint: bool = True
-    inpaint_every: int = 2
-    inpaint_until: float = 0.8
+    inpaint_every: int = 1
+    inpaint_until: float = 1.0
+    inpaint_from: float = 0.9
     max_batch: int = 64
 
     def __post_init__(self) -> None:
@@ -178,6 +184,8 @@ class DanceGenerationOptions:
         _int_in(self.inpaint_every, "DanceGenerationOptions.inpaint_every", 1)
         if not 0 <= _real(self.inpaint_until, "DanceGenerationOptions.inpaint_until") <= 1:
             raise ConfigError(f"DanceGenerationOptions.inpaint_until must be in [0, 1], got {self.inpaint_until!r}")
+        if not 0 <= _real(self.inpaint_from, "DanceGenerationOptions.inpaint_from") <= 1:
+            raise ConfigError(f"DanceGenerationOptions.inpaint_from must be in [0, 1], got {self.inpaint_from!r}")
         _int_in(self.max_batch, "DanceGenerationOptions.max_batch", 1)
 
 
@@ -500,12 +508,12 @@ class _LatentFamily:
                                                                                   ramp=ramp)
         sampler = _latent_sampler(o.steps, 0.0 if o.eta is None else o.eta)
         gather = _Gather(job.starts, win) if o.inpaint and b > 1 else None
-        n_proj = o.inpaint_until * o.steps
+        n_proj, first_proj = o.inpaint_until * o.steps, math.floor(o.inpaint_from * o.steps)
         edit_rows = None if job.mask is None else job.mask.flatten(1).any(dim=1)
         rows_per_call = o.max_batch
 
         def project(z0: Tensor, k: int, t: int) -> Tensor:
-            overlap = gather is not None and k % o.inpaint_every == 0 and k < n_proj
+            overlap = gather is not None and k % o.inpaint_every == 0 and first_proj <= k < n_proj
             if not (overlap or edit_rows is not None):
                 return z0
             x = _in_chunks(vae.decode, z0, rows_per_call, win)
