@@ -1,7 +1,7 @@
 """Does EnchantDance learn? (issue 10 §6) — slow checks on a synthetic AIST++-layout dataset (issue 7).
 
-One experiment (module fixture) trains, on CPU, the tiny Dance VAE and on top of it the tiny genre-conditioned
-latent denoiser, on the train split of a synthetic AIST++ folder with four genres of distinct move vocabularies
+Two module fixtures train, on CPU, the tiny Dance VAE (``vae_experiment``) and on top of it the tiny
+genre-conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four genres of distinct move vocabularies
 (krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half time), then generates one
 window for every held-out window of the test split (``ch02`` dances on the ten test music ids: songs never
 seen in training). Three checks, each printing its table (``pytest -s``) with the ground-truth row beside:
@@ -26,6 +26,14 @@ the final LayerNorm shares its bias between μ and log σ², which Adam moves by
 windows (8 minutes, stride 12) it could not generalise (PCA with 256 components: 0.39).
 Sizes: 20 fps (every 3rd 60-fps frame, ChoreoSpectrum3D's rate) and 80-frame (4-s) windows keep the CPU
 cost down.
+
+Measured (2 cores): VAE 2500 steps in 462 s, held-out error 3.23 cm against a variation of 12.90 cm (ratio
+0.250). The latent denoiser (4 layers, d 64; 1500 or 2500 steps, music dropped 0.1 or 0.3) does not pass the
+generation checks: BAS own 0.213–0.234 vs shuffled 0.203–0.252 (GT 0.412 vs 0.288); generations rated as the
+requested genre 0.21–0.25 vs 0.25 for null-genre ones, at guidance 1, 2 or 4. Its ε-MSE on held-out windows
+depends on the conditions by ~3 % only: the music alone or the genre alone give the same gain, a wrong genre next
+to the real music costs 0.1 %, shuffled songs hurt. The model takes the style from either condition (the
+music's wins when both are given, and in the synthetic data songs and genres co-vary) and no beat timing.
 """
 
 from __future__ import annotations
@@ -85,6 +93,7 @@ MUSIC_DROP = 0.3  # rows that keep only the genre: where the model learns to use
 GENRE_DROP = 0.1
 NULL_DROP = 0.1
 LATENT_TARGET = "sample"
+KL_WEIGHT = 1e-4  # the release's
 
 
 def _protocol(stride: int) -> AistppProtocol:
@@ -141,7 +150,8 @@ def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     torch.manual_seed(seed)
     vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0, n_latent_tokens=N_LATENT)
     norm = fit_motion_normalizer(train, kind="zscore")
-    vae_task = DanceVAETask(DanceVAETaskConfig(model=vae_cfg, reconstruction="l2"), normalizer=norm)
+    vae_task = DanceVAETask(DanceVAETaskConfig(model=vae_cfg, reconstruction="l2", kl_weight=KL_WEIGHT),
+                            normalizer=norm)
     res = fit(vae_task, DanceWindowBatches(train), None, _train_cfg(VAE_STEPS, seed), workdir / "vae")
     vae = res.task.model.eval()
     timings["vae"] = time.perf_counter() - t0
