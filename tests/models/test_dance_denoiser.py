@@ -176,6 +176,11 @@ def test_unconditional_flops_and_old_configs():
     data = latent_denoiser_preset("tiny").to_dict()
     assert data.pop("short_unconditional") is True
     assert LatentDenoiserConfig.from_dict(data).short_unconditional is False  # written before the field
+    pre = LatentDenoiser(latent_denoiser_preset("tiny", norm_first=True))
+    assert all(layer.norm_first for layer in pre.layers)
+    assert _count(pre.config) == _count(latent_denoiser_preset("tiny"))
+    with pytest.raises(ConfigError, match="norm_first must be a bool"):
+        LatentDenoiserConfig(norm_first="yes")
     with pytest.raises(ConfigError, match="short_unconditional needs"):
         LatentDenoiserConfig(n_genres=0, music_encoder=False, cfg_null=False)
 

@@ -1,10 +1,11 @@
 """Does EnchantDance learn? (issue 10 §6) — slow checks on a synthetic AIST++-layout dataset (issue 7).
 
-Two module fixtures train, on CPU, the tiny Dance VAE (``vae_experiment``) and on top of it the tiny
-genre-conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four genres of distinct move vocabularies
-(krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half time), then generates one
-window for every held-out window of the test split (``ch02`` dances on the ten test music ids: songs never
-seen in training). Three checks, each printing its table (``pytest -s``) with the ground-truth row beside:
+Two module fixtures train, on CPU, the tiny Dance VAE (``vae_experiment``) and on top of it the tiny genre-
+conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four genres of
+distinct move vocabularies (krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half
+time), then generates one window for every held-out window of the test split (``ch02`` dances on the ten test
+music ids: songs never seen in training). Three checks, each printing its table (``pytest -s``) with the ground-
+truth row beside:
 
 1. VAE reconstruction of held-out windows: mean joint position error (SMPL FK of the decoded 219-d vectors
    against FK of the ground truth, cm) < 0.3 × the data's own variation (mean distance of the held-out poses

@@ -25,8 +25,8 @@ per-frame music features ``m (B, T, music_dim)`` and optionally a genre index ``
 
 3. Sequence ``[z_t (L tokens), time (1), music (T)]``; fixed sinusoidal positions (sin on even, cos on odd
    channels, base 10⁴) are added, then dropout.
-4. ``n_layers`` (9) ``torch.nn.TransformerEncoderLayer`` (post-norm, d, ``n_heads`` 4, FFN 1024, GELU,
-   dropout), no final norm, no mask.
+4. ``n_layers`` (9) ``torch.nn.TransformerEncoderLayer`` (post-norm, or pre-norm with ``norm_first``; d,
+   ``n_heads`` 4, FFN 1024, GELU, dropout), no final norm, no mask.
 5. Output tokens ``0 … L − 1`` are the predicted noise ε̂ ``(B, L, d)``.
 
 **Speed structure.** The music path (the encoder included) depends only on the conditions and the drop
@@ -108,6 +108,9 @@ class LatentDenoiserConfig:
     """Width of the sinusoidal timestep embedding (the release ties it to its music width, 4800)."""
     cfg_null: bool = True
     """Learned null embeddings for classifier-free guidance (always with ``music_encoder``)."""
+    norm_first: bool = False
+    """Pre-norm main-stack layers instead of the release's post-norm ones (no final norm either way: the output
+    tokens are ε̂)."""
     short_unconditional: bool = True
     """Rows that drop every condition (music, and genre when the model has one) have no music tokens: their
     sequence is ``[z_t, time]`` only. False: they carry T null music tokens like any other dropped row (the
@@ -127,7 +130,7 @@ class LatentDenoiserConfig:
                 raise ConfigError(f"LatentDenoiserConfig.{name} must be a positive integer, got {value!r}")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
-        for flag in ("music_encoder", "cfg_null", "short_unconditional"):
+        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         if self.n_genres and not self.music_encoder:
@@ -294,7 +297,7 @@ class LatentDenoiser(nn.Module):
         self.dropout = nn.Dropout(c.dropout)
         self.layers = nn.ModuleList(
             nn.TransformerEncoderLayer(d, c.n_heads, c.ffn_dim, c.dropout, activation="gelu", layer_norm_eps=eps,
-                                       batch_first=True, norm_first=False)
+                                       batch_first=True, norm_first=c.norm_first)
             for _ in range(c.n_layers))
         self.register_buffer("positions", sinusoidal_positions(c.max_positions, d), persistent=False)
         if c.music_encoder:
