@@ -240,12 +240,6 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     return {"bas": bas, "genre": genre, "timings": timings, "n_test": n}
 
 
-def run_experiment(workdir: Path, seed: int = SEED) -> dict:
-    """Both parts; returns every number the checks use."""
-    v = run_vae_experiment(workdir, seed)
-    return {**v, **run_generation_experiment(workdir, v, seed), "vae_timings": v["timings"]}
-
-
 @pytest.fixture(scope="module")
 def vae_experiment(tmp_path_factory):
     return run_vae_experiment(tmp_path_factory.mktemp("dance_vae"))

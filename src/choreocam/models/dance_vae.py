@@ -336,8 +336,7 @@ class DanceVAE(nn.Module):
         tokens = tokens + self.encoder_positions[: n + n_dist].to(h.dtype)
         pad = torch.cat([torch.zeros(b, n_dist, dtype=torch.bool, device=x.device), ~valid], dim=1)
         out = self.encoder(tokens, src_key_padding_mask=pad)
-        logvar = out[:, c.n_latent_tokens: n_dist]
-        return out[:, : c.n_latent_tokens], logvar + c.logvar_offset if c.logvar_offset else logvar
+        return out[:, : c.n_latent_tokens], out[:, c.n_latent_tokens: n_dist] + c.logvar_offset
 
     @staticmethod
     def sample(mu: Tensor, logvar: Tensor, *, generator: torch.Generator | None = None) -> Tensor:
