@@ -14,6 +14,7 @@ from choreocam.models.dance_denoiser import (
     LatentDenoiserConfig,
     latent_denoiser_flops,
     latent_denoiser_preset,
+    music_feature_stats,
     sinusoidal_positions,
     timestep_embedding_cos_sin,
 )
@@ -215,3 +216,47 @@ def test_bad_inputs(model):
         adapter.encode({"music": music}, {})
     with pytest.raises(ConfigError, match="conditions must hold"):
         adapter.encode({"music": music, "dance": music}, {"music": torch.ones(3, dtype=torch.bool)})
+
+
+def test_music_norm_standardises_with_the_set_statistics():
+    torch.manual_seed(6)
+    raw = LatentDenoiser(latent_denoiser_preset("tiny")).eval()
+    normed = LatentDenoiser(latent_denoiser_preset("tiny", music_norm=True)).eval()
+    normed.load_state_dict(raw.state_dict(), strict=False)
+    assert _count(normed.config) == _count(raw.config)  # buffers only
+    z, t, music = _inputs(b=2)
+    with pytest.raises(ConfigError, match="no music statistics were set"):
+        normed(z, t, music)
+    mean, std = torch.linspace(-3, 3, 16), torch.linspace(0.5, 8, 16)
+    scaled = music * std + mean
+    m_stats, s_stats = music_feature_stats(scaled.numpy())
+    assert m_stats.shape == s_stats.shape == (16,)
+    normed.set_music_stats(m_stats, s_stats)
+    ref_music = (scaled - m_stats) / s_stats
+    torch.testing.assert_close(normed(z, t, scaled), raw(z, t, ref_music))  # the raw model on standardised music
+    # the statistics travel in the state dict (persistent buffers)
+    again = LatentDenoiser(normed.config).eval()
+    again.load_state_dict(normed.state_dict())
+    torch.testing.assert_close(again(z, t, scaled), normed(z, t, scaled))
+    # known answer, and constant channels get std 1
+    frames = [torch.tensor([[1.0, 5.0], [3.0, 5.0]]), torch.tensor([[5.0, 5.0]])]
+    mu, sd = music_feature_stats(frames)
+    torch.testing.assert_close(mu, torch.tensor([3.0, 5.0]))
+    torch.testing.assert_close(sd, torch.tensor([(8 / 3) ** 0.5, 0.0]))
+    two = LatentDenoiser(latent_denoiser_preset("tiny", music_dim=2, music_norm=True))
+    two.set_music_stats(mu, sd)
+    torch.testing.assert_close(two.music_std, torch.tensor([(8 / 3) ** 0.5, 1.0]))
+    assert LatentDenoiserConfig.from_dict({k: v for k, v in raw.config.to_dict().items()
+                                           if k != "music_norm"}).music_norm is False
+    with pytest.raises(ConfigError, match="music_norm=False"):
+        raw.set_music_stats(mean, std)
+    with pytest.raises(ConfigError, match=r"mean must be a finite \(16,\) vector"):
+        normed.set_music_stats(torch.zeros(3), std)
+    with pytest.raises(ConfigError, match="std must be >= 0"):
+        normed.set_music_stats(mean, -std)
+    with pytest.raises(ConfigError, match="no music frames"):
+        music_feature_stats([])
+    with pytest.raises(ConfigError, match="disagree on their channel count"):
+        music_feature_stats([torch.zeros(2, 3), torch.zeros(2, 4)])
+    with pytest.raises(ConfigError, match="music_norm must be a bool"):
+        LatentDenoiserConfig(music_norm=1)

@@ -111,6 +111,16 @@ def test_aistpp_minutes_scales_the_train_set(tmp_path: Path) -> None:
     assert len(r.splits["train"]) >= 6
 
 
+def test_music_style_sets_every_songs_style_and_keeps_the_tempos(tmp_path: Path) -> None:
+    r = synth_aistpp(tmp_path / "a", seed=3, genres=["HO", "KR"], sr=8000, music_style="funk")
+    assert {style for style, _, _ in r.music.values()} == {"funk"}
+    assert all(bpm == aistpp_music_bpm(mid) for mid, (_, bpm, _) in r.music.items())
+    c = synth_choreospectrum(tmp_path / "c", seed=3, genres=["JB"], sr=8000, music_style="edm")
+    assert {style for style, _, _ in c.music.values()} == {"edm"}
+    own = synth_choreospectrum(tmp_path / "d", seed=3, genres=["JB"], sr=8000)
+    assert {style for style, _, _ in own.music.values()} == {"ballad"}
+
+
 def test_choreospectrum_layout_reads_back(choreo) -> None:
     root = choreo.root
     assert choreospectrum_sequences(root, "train") == list(choreo.splits["train"])
@@ -151,6 +161,8 @@ def test_choreospectrum_features_beat_column_follows_the_tempo(tmp_path: Path) -
     (synth_aistpp, {"seed": -1}, "seed = -1"),
     (synth_choreospectrum, {"feature_kind": "jukebox"}, "feature_kind 'jukebox'"),
     (synth_choreospectrum, {"minutes": 0}, "minutes = 0"),
+    (synth_aistpp, {"music_style": "polka"}, "music_style: unknown style 'polka'"),
+    (synth_choreospectrum, {"music_style": "polka"}, "music_style: unknown style 'polka'"),
 ])
 def test_bad_inputs_raise_config_error(tmp_path: Path, call, kwargs: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):

@@ -52,10 +52,10 @@ from choreocam.audio.io import load_audio
 from choreocam.data.aistpp import AistppProtocol, AistppWindowDataset, collate_dance_windows
 from choreocam.data.representations import decode_enchantdance219
 from choreocam.data.windows import WindowSpec
-from choreocam.evaluation.beat_align import beat_align_score
+from choreocam.evaluation.beat_align import beat_align_score, motion_beats
 from choreocam.evaluation.genre_motion import fit_genre_classifier, genre_motion_features
 from choreocam.geometry.smpl import smpl_forward_kinematics
-from choreocam.models.dance_denoiser import latent_denoiser_preset
+from choreocam.models.dance_denoiser import latent_denoiser_preset, music_feature_stats
 from choreocam.models.dance_vae import dance_vae_preset
 from choreocam.pipelines.synth_smpl import synth_aistpp
 from choreocam.training.config import TrainConfig
@@ -65,7 +65,9 @@ from choreocam.training.dance_tasks import (
     DanceWindowBatches,
     LatentDiffusionTask,
     LatentTaskConfig,
+    LatentWindowBatches,
     fit_motion_normalizer,
+    load_latent_dance,
     sample_latent_dance,
 )
 from choreocam.training.engine import fit
@@ -80,12 +82,14 @@ GENRES = ("KR", "WA", "HO", "JB")  # distinct vocabularies (synth/smpl_dance.py 
 FPS = 20.0
 FRAMES = 80  # 4 s
 TRAIN_STRIDE = 4
-TEST_STRIDE = 40
+TEST_STRIDE = 20
 MINUTES = 32.0  # synthetic motion in all splits
 D_MODEL = 64
 N_LATENT = 4
 VAE_STEPS = 2500
 LATENT_STEPS = 1500
+LATENT_EMA = 0.999  # sample with the EMA weights
+MUSIC_NORM = True  # standardised music features (raw MFCCs swamp the beat channels)
 BATCH = 32
 LR = 2e-3
 SAMPLE_STEPS = 50
@@ -95,6 +99,7 @@ GENRE_DROP = 0.1
 NULL_DROP = 0.1
 LATENT_TARGET = "sample"
 KL_WEIGHT = 1e-4  # the release's
+MUSIC_STYLE = "funk"  # every song in one style (none of the four genres' own): the music does not give the genre away
 
 
 def _protocol(stride: int) -> AistppProtocol:
@@ -108,10 +113,10 @@ def _joints(vectors: torch.Tensor | np.ndarray) -> np.ndarray:
     return np.asarray(smpl_forward_kinematics(frames.rotations, frames.translation, rotation_format="matrix"))
 
 
-def _train_cfg(steps: int, seed: int) -> TrainConfig:
+def _train_cfg(steps: int, seed: int, ema: float = 0.0) -> TrainConfig:
     return TrainConfig(optimizer="adamw", lr=LR, weight_decay=0.0, batch_size=BATCH, max_steps=steps,
                        accelerator="cpu", devices=1, log_every=100, checkpoint_every=10**6, val_every=None,
-                       seed=seed, loggers=("csv",), ema_decay=0.0)
+                       seed=seed, loggers=("csv",), ema_decay=ema)
 
 
 def _song_beats(root: Path, names: list[str]) -> dict[str, np.ndarray]:
@@ -139,7 +144,7 @@ def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     t_start = time.perf_counter()
     timings = {}
     root = workdir / "aistpp"
-    synth_aistpp(root, preset="small", seed=seed, genres=GENRES, minutes=MINUTES)
+    synth_aistpp(root, preset="small", seed=seed, genres=GENRES, minutes=MINUTES, music_style=MUSIC_STYLE or None)
     train = AistppWindowDataset(root, split="train", protocol=_protocol(TRAIN_STRIDE), music_kind="fact35")
     test = AistppWindowDataset(root, split="test", protocol=_protocol(TEST_STRIDE), music_kind="fact35")
     timings["data"] = time.perf_counter() - t_start
@@ -183,12 +188,16 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, n_latent_tokens=N_LATENT, ffn_dim=2 * D_MODEL,
                                      n_layers=4, music_dim=35, n_genres=len(GENRES), dropout=0.0,
                                      music_encoder_dim=D_MODEL, music_encoder_ffn_dim=2 * D_MODEL,
-                                     time_embed_dim=D_MODEL)
+                                     time_embed_dim=D_MODEL, music_norm=MUSIC_NORM)
     lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=MUSIC_DROP,
                                                     genre_drop=GENRE_DROP, null_drop=NULL_DROP,
-                                                    latent_target=LATENT_TARGET), vae, normalizer=norm)
-    res = fit(lat_task, DanceWindowBatches(train), None, _train_cfg(LATENT_STEPS, seed), workdir / "latent")
-    model = res.task.model.eval()
+                                                    latent_target=LATENT_TARGET), vae, normalizer=norm,
+                                    music_stats=music_feature_stats(train[i].music for i in range(len(train)))
+                                    if MUSIC_NORM else None)
+    latents = LatentWindowBatches(train, vae, normalizer=norm)  # the frozen encoder's posteriors, computed once
+    fit(lat_task, latents, None, _train_cfg(LATENT_STEPS, seed, ema=LATENT_EMA), workdir / "latent")
+    model, _, _ = load_latent_dance(workdir / "latent", ema=LATENT_EMA > 0)
+    model.eval()
     timings["latent"] = time.perf_counter() - t0
 
     # generation for the held-out songs
@@ -204,7 +213,6 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
                               generator=torch.Generator().manual_seed(seed + 2), normalizer=norm)
     j_all = _joints(gen.motion)
     j_req, j_null = j_all[: g * n], j_all[g * n:]
-    j_own = j_req.reshape(g, n, FRAMES, 24, 3)[own, np.arange(n)]  # generated with the song's own genre
     timings["generate"] = time.perf_counter() - t0
 
     # BAS against own / shuffled songs (a derangement across different songs)
@@ -219,7 +227,10 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
         others = [k for k in range(n) if mids[k] != mids[i]]
         shuffled.append(own_beats[int(rng.choice(others))])
     bas = {"gt_own": _bas(j_gt, own_beats), "gt_shuffled": _bas(j_gt, shuffled),
-           "gen_own": _bas(j_own, own_beats), "gen_shuffled": _bas(j_own, shuffled)}
+           "gen_own": _bas(j_all, own_beats * (g + 1)), "gen_shuffled": _bas(j_all, shuffled * (g + 1)),
+           "music_beats": float(np.mean([len(b) for b in own_beats])),
+           "gt_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gt])),
+           "gen_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_all]))}
 
     # genre classifier on the ground-truth train windows
     trb = DanceWindowBatches(train).get_batch(np.arange(len(train)))

@@ -18,7 +18,7 @@ from choreocam.data.choreospectrum import (
     write_choreospectrum_sequence,
     write_choreospectrum_split,
 )
-from choreocam.data.normalize import MinMaxNormalizer
+from choreocam.data.normalize import MinMaxNormalizer, ZScoreNormalizer
 from choreocam.data.representations import EDGE_151, encode_enchantdance219
 from choreocam.data.windows import WindowSpec
 from choreocam.diffusion import KnownSamples
@@ -35,6 +35,7 @@ from choreocam.training.dance_tasks import (
     EdgeTaskConfig,
     LatentDiffusionTask,
     LatentTaskConfig,
+    LatentWindowBatches,
     aistpp_genre_map,
     dance_vae_report,
     edge_model_report,
@@ -267,3 +268,41 @@ def test_latent_task_inputs_and_sampler_grid():
     model = DanceLatentModel(vae, task.model.denoiser)
     with pytest.raises(ConfigError, match="guidance must be"):
         sample_latent_dance(model, torch.zeros(1, 10, 16), guidance=float("nan"))
+
+
+def test_cached_latents_give_the_same_loss_and_validate(cs3d):
+    torch.manual_seed(5)
+    vae = DanceVAE(dance_vae_preset("tiny"))
+    norm = fit_motion_normalizer(cs3d, kind="zscore")
+    assert isinstance(norm, ZScoreNormalizer)
+    vae.train()
+    cached = LatentWindowBatches(cs3d, vae, normalizer=norm, chunk=2)
+    assert vae.training  # restored
+    assert len(cached) == len(cs3d) and cached.mean.shape == (len(cs3d), 1, 32)
+    plain = DanceWindowBatches(cs3d)
+    idx = [3, 0, 4]
+    b = cached.get_batch(idx)
+    assert set(b) == {"latent_mean", "latent_logvar", "music", "genre"}
+    ref = plain.get_batch(idx)
+    torch.testing.assert_close(b["music"], ref["music"])
+    with torch.no_grad():
+        mu, logvar = vae.eval().encode(norm.transform(ref["motion"]))
+    torch.testing.assert_close(b["latent_mean"], mu, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(b["latent_logvar"], logvar, atol=1e-5, rtol=1e-5)
+    task = LatentDiffusionTask(LatentTaskConfig(denoiser=latent_denoiser_preset("tiny")), vae, normalizer=norm)
+    torch.manual_seed(9)
+    loss_cached = task(b).total
+    torch.manual_seed(9)
+    loss_plain = task(ref).total  # the same RNG draws: the same targets, timesteps, noise and drops
+    torch.testing.assert_close(loss_cached, loss_plain, atol=1e-5, rtol=1e-5)
+    assert cached[1]["latent_mean"].shape == (1, 32)
+    with pytest.raises(ConfigError, match=r"'latent_mean' must be \(B, 1, 32\)"):
+        task({**b, "latent_mean": torch.zeros(3, 2, 32)})
+    with pytest.raises(ConfigError, match="lacks 'music'"):
+        task({k: v for k, v in b.items() if k != "music"})
+    with pytest.raises(ConfigError, match="needs a DanceVAE"):
+        LatentWindowBatches(cs3d, task.model.denoiser)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="chunk must be"):
+        LatentWindowBatches(cs3d, vae, chunk=0)
+    with pytest.raises(ConfigError, match="is empty"):
+        LatentWindowBatches([], vae)

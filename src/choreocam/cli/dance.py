@@ -280,6 +280,14 @@ def _datasets(data: Path, layout: str, *, edge: bool, music_features: str) -> _D
     return _Data(train=train, val=val, layout=layout, fps=fps, window=window, genre_map=genre_map)
 
 
+def _music_stats(windows: Any, most: int = 2048) -> Any:
+    """Per-channel music statistics of (at most ``most`` evenly spread) training windows, for ``music_norm``."""
+    from choreocam.models.dance_denoiser import music_feature_stats
+
+    idx = np.unique(np.linspace(0, len(windows) - 1, min(len(windows), most)).round().astype(np.int64))
+    return music_feature_stats(windows[int(i)].music for i in idx)
+
+
 def _configs(preset: str, music_features: str) -> tuple[Any, Any, Any]:
     """(VAE config, latent denoiser config) or (None, None, EDGE config) of a preset."""
     if preset.startswith("edge"):
@@ -291,7 +299,7 @@ def _configs(preset: str, music_features: str) -> tuple[Any, Any, Any]:
 
     vae = dance_vae_preset(preset)
     den = latent_denoiser_preset(preset, music_dim=FEATURE_DIMS[music_features], d_model=vae.d_model,
-                                 n_latent_tokens=vae.n_latent_tokens)
+                                 n_latent_tokens=vae.n_latent_tokens, music_norm=True)
     return vae, den, None
 
 
@@ -436,7 +444,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
                               f"diffusion stage gets {d.window}", stacklevel=2)
             den = dataclasses.replace(den_cfg, d_model=vae.config.d_model, n_latent_tokens=vae.config.n_latent_tokens)
             lcfg = LatentTaskConfig(denoiser=den, genre_map=d.genre_map)
-            task = LatentDiffusionRunTask(lcfg, vae, normalizer=norm, run_info=info)
+            task = LatentDiffusionRunTask(lcfg, vae, normalizer=norm, run_info=info,
+                                          music_stats=_music_stats(d.train))
             lines.append(_summary("latent diffusion", fit(task, train, val, cfg, diff_dir,
                                                           resume=resume or False)))
     return "\n".join(lines)

@@ -52,6 +52,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -66,6 +67,7 @@ __all__ = [
     "MusicCache",
     "latent_denoiser_flops",
     "latent_denoiser_preset",
+    "music_feature_stats",
     "sinusoidal_positions",
     "timestep_embedding_cos_sin",
 ]
@@ -115,6 +117,12 @@ class LatentDenoiserConfig:
     """Rows that drop every condition (music, and genre when the model has one) have no music tokens: their
     sequence is ``[z_t, time]`` only. False: they carry T null music tokens like any other dropped row (the
     behaviour of checkpoints written before this field). Only with ``cfg_null``."""
+    music_norm: bool = False
+    """Standardise each music feature channel, ``(m − mean) / std`` with the training set's statistics (persistent
+    buffers ``music_mean`` / ``music_std``, set by :meth:`LatentDenoiser.set_music_stats` before training), before
+    the music path. Our decision, off in the presets: the references feed the features raw (spec §1.6, §1.8), and
+    the raw librosa MFCCs are about 100× larger than the onset, peak and beat channels of ``fact35`` (and the genre
+    one-hot added beside them), which Adam's per-weight steps then cannot make up within a short training."""
     max_positions: int = 5000
     """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
     layer_norm_eps: float = 1e-5
@@ -130,7 +138,7 @@ class LatentDenoiserConfig:
                 raise ConfigError(f"LatentDenoiserConfig.{name} must be a positive integer, got {value!r}")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
-        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first"):
+        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         if self.n_genres and not self.music_encoder:
@@ -225,6 +233,32 @@ def timestep_embedding_cos_sin(t: Tensor, dim: int, *, base: float = 10000.0) ->
     return torch.cat([arg.cos(), arg.sin()], dim=-1)
 
 
+def music_feature_stats(music: Any) -> tuple[Tensor, Tensor]:
+    """Per-channel mean and standard deviation ``(M,)`` of music features: a ``(..., T, M)`` tensor/array or an
+    iterable of ``(T, M)`` ones (e.g. every training window's), over all their frames (float64 sums).
+
+    Raises:
+        ConfigError: no frames, ragged channel counts, or non-finite values.
+    """
+    parts = [music] if isinstance(music, Tensor | np.ndarray) else list(music)
+    arrays = []
+    for a in parts:
+        t = torch.as_tensor(np.asarray(a.detach().cpu() if isinstance(a, Tensor) else a), dtype=torch.float64)
+        if t.ndim < 2:
+            raise ConfigError(f"music_feature_stats: expected (..., T, M) features, got shape {tuple(t.shape)}")
+        arrays.append(t.reshape(-1, t.shape[-1]))
+    if not arrays or sum(a.shape[0] for a in arrays) == 0:
+        raise ConfigError("music_feature_stats: no music frames")
+    if len({a.shape[1] for a in arrays}) != 1:
+        raise ConfigError(f"music_feature_stats: the features disagree on their channel count "
+                          f"({sorted({a.shape[1] for a in arrays})})")
+    x = torch.cat(arrays)
+    if not bool(torch.isfinite(x).all()):
+        raise ConfigError("music_feature_stats: the features contain NaN or infinite values")
+    mean = x.mean(0)
+    return mean.float(), (x - mean).square().mean(0).sqrt().float()
+
+
 def sinusoidal_positions(n: int, dim: int, *, base: float = 10000.0, device: torch.device | None = None) -> Tensor:
     """(n, dim) fixed positions: sin on even channels, cos on odd ones, frequency base^(−2i/dim) (Vaswani et al.)."""
     if dim % 2:
@@ -299,6 +333,9 @@ class LatentDenoiser(nn.Module):
             nn.TransformerEncoderLayer(d, c.n_heads, c.ffn_dim, c.dropout, activation="gelu", layer_norm_eps=eps,
                                        batch_first=True, norm_first=c.norm_first)
             for _ in range(c.n_layers))
+        if c.music_norm:  # NaN until set_music_stats: a model that was never given statistics refuses to run
+            self.register_buffer("music_mean", torch.full((c.music_dim,), math.nan))
+            self.register_buffer("music_std", torch.full((c.music_dim,), math.nan))
         self.register_buffer("positions", sinusoidal_positions(c.max_positions, d), persistent=False)
         if c.music_encoder:
             self.register_buffer("music_positions", sinusoidal_positions(c.max_positions, c.music_encoder_dim),
@@ -308,6 +345,43 @@ class LatentDenoiser(nn.Module):
     @property
     def has_genre(self) -> bool:
         return self.config.n_genres > 0
+
+    @property
+    def music_stats_set(self) -> bool:
+        """True when the model standardises nothing (``music_norm=False``) or has its statistics."""
+        return not self.config.music_norm or bool(torch.isfinite(self.music_std).all())
+
+    def set_music_stats(self, mean: Tensor, std: Tensor, *, min_std: float = 1e-3) -> None:
+        """Set the per-channel music statistics of a ``music_norm`` model (e.g. from :func:`music_feature_stats`
+        of its training windows). Channels with ``std < min_std`` (constant in the data) get ``std = 1``.
+
+        Raises:
+            ConfigError: the model has ``music_norm=False``, or the statistics are not finite ``(music_dim,)``
+                vectors with ``std >= 0``.
+        """
+        c = self.config
+        if not c.music_norm:
+            raise ConfigError("LatentDenoiser.set_music_stats: this model has music_norm=False")
+        vals = []
+        for name, v in (("mean", mean), ("std", std)):
+            t = torch.as_tensor(v, dtype=torch.float32) if not isinstance(v, Tensor) else v.float()
+            if tuple(t.shape) != (c.music_dim,) or not bool(torch.isfinite(t).all()):
+                raise ConfigError(f"LatentDenoiser.set_music_stats: {name} must be a finite ({c.music_dim},) vector, "
+                                  f"got shape {tuple(t.shape)}")
+            vals.append(t)
+        if bool((vals[1] < 0).any()):
+            raise ConfigError("LatentDenoiser.set_music_stats: std must be >= 0")
+        with torch.no_grad():
+            self.music_mean.copy_(vals[0])
+            self.music_std.copy_(torch.where(vals[1] < min_std, torch.ones_like(vals[1]), vals[1]))
+
+    def _standardise(self, music: Tensor) -> Tensor:
+        if not self.config.music_norm:
+            return music
+        if self.music_std.device.type != "meta" and not self.music_stats_set:  # (meta: FLOP counting)
+            raise ConfigError("LatentDenoiser: music_norm=True but no music statistics were set (call "
+                              "set_music_stats with the training set's, or load a trained checkpoint)")
+        return (music - self.music_mean.to(music.dtype)) / self.music_std.to(music.dtype)
 
     def _check_music(self, music: Tensor) -> None:
         c = self.config
@@ -389,6 +463,7 @@ class LatentDenoiser(nn.Module):
         """
         c = self.config
         self._check_music(music)
+        music = self._standardise(music)
         b, n, dev = music.shape[0], music.shape[1], music.device
         genre = self._check_genre(genre, b)
         rows = b

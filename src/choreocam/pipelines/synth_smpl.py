@@ -54,7 +54,7 @@ from choreocam.data.choreospectrum import (
     write_choreospectrum_split,
 )
 from choreocam.data.representations import encode_enchantdance219
-from choreocam.synth.music import Song, generate_song, write_song
+from choreocam.synth.music import STYLES, Song, generate_song, write_song
 from choreocam.synth.smpl_dance import GENRES, smpl_dance_for_song
 
 __all__ = [
@@ -165,6 +165,13 @@ def _preset(preset: str) -> SynthPreset:
     if preset not in PRESETS:
         raise ConfigError(f"preset {preset!r} is unknown: expected one of {', '.join(PRESETS)}")
     return PRESETS[preset]
+
+
+def _music_style(style: str | None) -> str | None:
+    if style is not None and style not in STYLES:
+        raise ConfigError(f"music_style: unknown style {style!r}, expected None (each genre's own) or one of "
+                          f"{', '.join(STYLES)}")
+    return style
 
 
 def _genres(genres: Iterable[str] | None) -> tuple[str, ...]:
@@ -281,6 +288,7 @@ def synth_aistpp(
     seed: int = 0,
     genres: Iterable[str] | None = None,
     sr: int = 22050,
+    music_style: str | None = None,
 ) -> SynthSmplReport:
     """Write a synthetic dataset in the AIST++ annotation layout (module docstring).
 
@@ -293,6 +301,9 @@ def synth_aistpp(
         seed: non-negative integer; the same arguments give the same files.
         genres: AIST++ genre codes (``"BR"`` or ``"gBR"``); default all ten.
         sr: sample rate of the music files (Hz).
+        music_style: ``None``: each genre's songs in its own music style (the genre can be heard); a
+            :data:`choreocam.synth.music.STYLES` key: every song in that style, so that only the tempo of a
+            song hints at its genre (each dance still follows its own song's beats, bars and sections).
 
     Returns:
         A :class:`SynthSmplReport` (splits as written, ignore list included in train).
@@ -305,6 +316,7 @@ def synth_aistpp(
     codes = _genres(genres)
     seed = _seed(seed)
     mins = _minutes(minutes)
+    fixed_style = _music_style(music_style)
     root = _out_dir(out_dir)
     seqs = _aistpp_plan(cfg, codes, mins, seed)
     (root / "motions").mkdir(exist_ok=True)
@@ -316,7 +328,7 @@ def synth_aistpp(
     frames: dict[str, int] = {}
     music: dict[str, tuple[str, float, float]] = {}
     for music_id, group in by_music.items():
-        style = GENRES[group[0].genre].music_style
+        style = fixed_style or GENRES[group[0].genre].music_style
         bpm = aistpp_music_bpm(music_id)
         song = _song(style, bpm, max(s.seconds for s in group), seed, music_id, sr)
         write_song(song, root / "music" / f"{music_id}.wav")
@@ -365,6 +377,7 @@ def synth_choreospectrum(
     genres: Iterable[str] | None = None,
     feature_kind: str = "fact35",
     sr: int = 22050,
+    music_style: str | None = None,
 ) -> SynthSmplReport:
     """Write a synthetic dataset in the ChoreoSpectrum3D layout of the EnchantDance code (module docstring).
 
@@ -377,6 +390,8 @@ def synth_choreospectrum(
         genres: AIST++ genre codes (the dance styles); default all ten.
         feature_kind: ``"fact35"`` or ``"bailando438"`` (:func:`choreocam.audio.features.music_features` at 20 fps).
         sr: sample rate of the generated songs (Hz; the features resample to 20 · 512 Hz).
+        music_style: ``None``: each genre's own music style; a :data:`choreocam.synth.music.STYLES` key: every
+            song in that style (as :func:`synth_aistpp`).
 
     Returns:
         A :class:`SynthSmplReport`.
@@ -391,6 +406,7 @@ def synth_choreospectrum(
     mins = _minutes(minutes)
     if feature_kind not in _FEATURE_KINDS:
         raise ConfigError(f"feature_kind {feature_kind!r}: expected one of {', '.join(_FEATURE_KINDS)}")
+    fixed_style = _music_style(music_style)
     root = _out_dir(out_dir)
     fps = CHOREOSPECTRUM_FPS
     items = cfg.cs_items
@@ -404,7 +420,7 @@ def synth_choreospectrum(
     music: dict[str, tuple[str, float, float]] = {}
     song_index = 0
     for g in codes:
-        style = GENRES[g].music_style
+        style = fixed_style or GENRES[g].music_style
         for k in range(cfg.cs_songs):
             digit = int(rng.integers(0, 6))
             bpm = aistpp_music_bpm(f"m{g}{digit}")

@@ -83,6 +83,7 @@ __all__ = [
     "LatentDanceSample",
     "LatentDiffusionTask",
     "LatentTaskConfig",
+    "LatentWindowBatches",
     "aistpp_genre_map",
     "dance_vae_report",
     "edge_model_report",
@@ -224,6 +225,66 @@ class DanceWindowBatches(torch.utils.data.Dataset):
         out = {"motion": b.motion, "genre": b.genre}
         if b.music is not None:
             out["music"] = b.music
+        return out
+
+    def __getitem__(self, index: int) -> dict[str, Tensor]:
+        return {k: v[0] for k, v in self.get_batch([index]).items()}
+
+
+class LatentWindowBatches(torch.utils.data.Dataset):
+    """:class:`DanceWindowBatches` with the frozen VAE's posterior of every window computed once, for
+    :class:`LatentDiffusionTask` (which then skips its per-step encoder pass, about a third of a step's cost).
+
+    Batches are dicts ``{"latent_mean", "latent_logvar", "genre", "music"}``: the posterior ``(B, L, d)`` of
+    the normalised windows and the base batches' conditions (music stays in the window dataset, so memory grows
+    by ``2·L·d`` numbers per window only). The task samples z₀ = μ + σ·ε from them each step, as it would from
+    its own encoder pass. Build it with the VAE and normaliser the task holds.
+
+    Args:
+        windows: a window dataset or a :class:`DanceWindowBatches`.
+        vae: the trained (frozen) Dance VAE.
+        normalizer: the normaliser the VAE was trained with (None: none).
+        chunk: windows encoded per forward pass.
+
+    Raises:
+        ConfigError: not a DanceVAE, an empty dataset, a bad ``chunk``, or windows the VAE cannot encode.
+    """
+
+    def __init__(self, windows: Any, vae: DanceVAE, *, normalizer: Normalizer | None = None,
+                 chunk: int = 256) -> None:
+        if not isinstance(vae, DanceVAE):
+            raise ConfigError(f"LatentWindowBatches needs a DanceVAE, got {type(vae).__name__}")
+        _check_normalizer(normalizer, vae.config.input_dim, "LatentWindowBatches")
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise ConfigError(f"LatentWindowBatches: chunk must be a positive int, got {chunk!r}")
+        self.base = windows if isinstance(windows, DanceWindowBatches) else DanceWindowBatches(windows)
+        n = len(self.base)
+        if n == 0:
+            raise ConfigError("LatentWindowBatches: the window dataset is empty")
+        self.latent_shape = vae.config.latent_shape
+        means, logvars = [], []
+        was_training = vae.training
+        vae.eval()
+        try:
+            with torch.no_grad():
+                for a in range(0, n, chunk):
+                    x = self.base.get_batch(np.arange(a, min(a + chunk, n)))["motion"].float()
+                    mu, logvar = vae.encode(x if normalizer is None else normalizer.transform(x))
+                    means.append(mu)
+                    logvars.append(logvar)
+        finally:
+            vae.train(was_training)
+        self.mean, self.logvar = torch.cat(means), torch.cat(logvars)
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def get_batch(self, indices: Any) -> dict[str, Tensor]:
+        """The windows ``indices``: their cached posteriors and their conditions."""
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        out = {k: v for k, v in self.base.get_batch(idx).items() if k != "motion"}
+        t = torch.from_numpy(idx)
+        out["latent_mean"], out["latent_logvar"] = self.mean[t], self.logvar[t]
         return out
 
     def __getitem__(self, index: int) -> dict[str, Tensor]:
@@ -466,10 +527,16 @@ class LatentDiffusionTask(nn.Module):
         vae: the trained Dance VAE (frozen in place).
         denoiser: an existing denoiser of ``config.denoiser`` (default: a new one from the global RNG).
         normalizer: the normaliser the VAE was trained with (None: none).
+        music_stats: ``(mean, std)`` of the training set's music features
+            (:func:`~choreocam.models.dance_denoiser.music_feature_stats`), set on the denoiser; required when its
+            config has ``music_norm`` and it has none yet.
+
+    Raises:
+        ConfigError: bad config, VAE, denoiser or normaliser; ``music_norm`` without statistics.
     """
 
     def __init__(self, config: LatentTaskConfig, vae: DanceVAE, *, denoiser: LatentDenoiser | None = None,
-                 normalizer: Normalizer | None = None) -> None:
+                 normalizer: Normalizer | None = None, music_stats: tuple[Tensor, Tensor] | None = None) -> None:
         super().__init__()
         if not isinstance(config, LatentTaskConfig):
             raise ConfigError(f"LatentDiffusionTask needs a LatentTaskConfig, got {type(config).__name__}")
@@ -480,6 +547,13 @@ class LatentDiffusionTask(nn.Module):
         _check_normalizer(normalizer, vae.config.input_dim, "LatentDiffusionTask")
         self.config, self.normalizer = config, normalizer
         self.model = DanceLatentModel(vae, denoiser if denoiser is not None else LatentDenoiser(config.denoiser))
+        if music_stats is not None:
+            if not (isinstance(music_stats, tuple) and len(music_stats) == 2):
+                raise ConfigError("LatentDiffusionTask: music_stats must be a (mean, std) pair")
+            self.model.denoiser.set_music_stats(*music_stats)
+        if not self.model.denoiser.music_stats_set:
+            raise ConfigError("LatentDiffusionTask: the denoiser standardises its music (music_norm=True) but has no "
+                              "statistics: pass music_stats=music_feature_stats(<the training windows' music>)")
         self.schedule = config.schedule()
         gm = config.genre_map
         self.register_buffer("_genre_map", torch.tensor(gm if gm is not None else [], dtype=torch.long),
@@ -501,16 +575,36 @@ class LatentDiffusionTask(nn.Module):
                               f"{table.shape[0]} entries")
         return torch.where(g >= 0, table[g.clamp(min=0)], g)
 
+    def _cached_posterior(self, batch: Mapping[str, Any]) -> tuple[Tensor, Tensor, Tensor, Any]:
+        """(mu, logvar, music, genre) of a :class:`LatentWindowBatches` batch."""
+        mu, logvar, music = batch.get("latent_mean"), batch.get("latent_logvar"), batch.get("music")
+        shape = self.model.vae.config.latent_shape
+        for name, v in (("latent_mean", mu), ("latent_logvar", logvar)):
+            if not isinstance(v, Tensor) or v.ndim != 3 or tuple(v.shape[1:]) != tuple(shape):
+                got = tuple(v.shape) if isinstance(v, Tensor) else type(v).__name__
+                raise ConfigError(f"LatentDiffusionTask: the batch's {name!r} must be (B, {shape[0]}, {shape[1]}) "
+                                  f"(this VAE's latent), got {got}")
+        if mu.shape != logvar.shape:
+            raise ConfigError("LatentDiffusionTask: 'latent_mean' and 'latent_logvar' differ in shape")
+        if not isinstance(music, Tensor) or music.ndim != 3 or music.shape[0] != mu.shape[0]:
+            raise ConfigError("LatentDiffusionTask: the batch lacks 'music' (B, T, M) for its cached latents")
+        return mu.float(), logvar.float(), music.float(), batch.get("genre")
+
     def forward(self, batch: Any) -> LossOutput:
-        """The loss of one batch; ``metrics["t_mean"]`` is the mean drawn timestep / T."""
+        """The loss of one batch (motion windows, or the cached posteriors of :class:`LatentWindowBatches`);
+        ``metrics["t_mean"]`` is the mean drawn timestep / T."""
         c = self.config
-        raw, music, genre, mask = _batch_fields(batch, "LatentDiffusionTask", need_music=True)
-        assert music is not None  # noqa: S101 - checked by _batch_fields
         vae, den = self.model.vae, self.model.denoiser
-        b, dev = raw.shape[0], raw.device
-        x = raw if self.normalizer is None else self.normalizer.transform(raw)
+        if isinstance(batch, Mapping) and "latent_mean" in batch:
+            mu, logvar, music, genre = self._cached_posterior(batch)
+        else:
+            raw, music, genre, mask = _batch_fields(batch, "LatentDiffusionTask", need_music=True)
+            assert music is not None  # noqa: S101 - checked by _batch_fields
+            x = raw if self.normalizer is None else self.normalizer.transform(raw)
+            with torch.no_grad():
+                mu, logvar = vae.encode(x, mask=mask)
+        b, dev = mu.shape[0], mu.device
         with torch.no_grad():
-            mu, logvar = vae.encode(x, mask=mask)
             z0 = vae.sample(mu, logvar) if c.latent_target == "sample" else mu
         t = torch.randint(0, c.num_train_timesteps, (b,))
         noise = torch.randn_like(z0)
