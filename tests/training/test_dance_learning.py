@@ -3,14 +3,14 @@
 Two module fixtures train, on CPU, the tiny Dance VAE (``vae_experiment``) and on top of it the tiny genre-
 conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four genres of
 distinct move vocabularies (krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half
-time), then generates one window for every held-out window of the test split (``ch02`` dances on the ten test
-music ids: songs never seen in training). Three checks, each printing its table (``pytest -s``) with the ground-
-truth row beside:
+time), then generates, for every held-out window of the test split (``ch02`` dances on the ten test music ids:
+songs never seen in training), one window with each genre requested and one with the null genre. Three checks,
+each printing its table (``pytest -s``) with the ground-truth row beside:
 
 1. VAE reconstruction of held-out windows: mean joint position error (SMPL FK of the decoded 219-d vectors
    against FK of the ground truth, cm) < 0.3 × the data's own variation (mean distance of the held-out poses
    to their mean pose).
-2. BAS (Bailando, music → dance, :func:`choreocam.evaluation.beat_align.beat_align_score`) of the dances
+2. BAS (Bailando, music → dance, :func:`choreocam.evaluation.beat_align.beat_align_score`) of all the dances
    generated for held-out songs: against their own songs' beats > against the beats of shuffled songs
    (each window paired with a window of a different song).
 3. Genre: a nearest-centroid/logistic classifier (:mod:`choreocam.evaluation.genre_motion`) trained on the
@@ -19,22 +19,28 @@ truth row beside:
    against the same requests (chance = 1/4 when the null-genre dance follows only the music).
 
 Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off; a
-32-minute dataset with train windows every 4 frames (about 6000). The VAE is the ``tiny`` preset widened to
-d 64 with 4 latent tokens (256 numbers, the paper's latent size) and its small-budget options (pre-norm,
-sinusoidal position init, log σ² offset −6). Found while developing: with the release's post-norm layers,
-U(0, 1) position tables and no offset, the VAE stays at ≈ 0.7 of the variation after 1500 steps (σ stays ≈ 1:
-the final LayerNorm shares its bias between μ and log σ², which Adam moves by ~lr per step); with 236 train
-windows (8 minutes, stride 12) it could not generalise (PCA with 256 components: 0.39).
+32-minute dataset with train windows every 4 frames (about 6000); every song in one music style (``funk``, no
+genre's own), so that only the genre condition can say which vocabulary to dance (the music's tempo hints a
+little). The VAE is the ``tiny`` preset widened to d 64 with 4 latent tokens (256 numbers, the paper's latent
+size) and its small-budget options (pre-norm, sinusoidal position init, log σ² offset −6). The denoiser (4 layers,
+d 64) standardises the music features (``music_norm``), trains on the VAE posteriors computed once
+(:class:`~choreocam.training.dance_tasks.LatentWindowBatches`) and samples with its EMA weights (0.999).
+Found while developing: with the release's post-norm layers, U(0, 1) position tables and no offset, the VAE
+stays at ≈ 0.7 of the variation after 1500 steps (σ stays ≈ 1: the final LayerNorm shares its bias between μ and
+log σ², which Adam moves by ~lr per step); with 236 train windows (8 minutes, stride 12) it could not generalise
+(PCA with 256 components: 0.39). With raw music features the denoiser ignored the genre one-hot (rated as
+requested 0.21–0.25 against 0.25): the raw MFCCs are ~100× the one-hot and beat channels.
 Sizes: 20 fps (every 3rd 60-fps frame, ChoreoSpectrum3D's rate) and 80-frame (4-s) windows keep the CPU
 cost down.
 
-Measured (2 cores): VAE 2500 steps in 462 s, held-out error 3.23 cm against a variation of 12.90 cm (ratio
-0.250). The latent denoiser (4 layers, d 64; 1500 or 2500 steps, music dropped 0.1 or 0.3) does not pass the
-generation checks: BAS own 0.213–0.234 vs shuffled 0.203–0.252 (GT 0.412 vs 0.288); generations rated as the
-requested genre 0.21–0.25 vs 0.25 for null-genre ones, at guidance 1, 2 or 4. Its ε-MSE on held-out windows
-depends on the conditions by ~3 % only: the music alone or the genre alone give the same gain, a wrong genre next
-to the real music costs 0.1 %, shuffled songs hurt. The model takes the style from either condition (the
-music's wins when both are given, and in the synthetic data songs and genres co-vary) and no beat timing.
+Measured (2 cores, one thread per run): VAE 2500 steps, held-out error 0.254–0.258 of the variation; the genre
+check at 3000 denoiser steps: rated as requested 0.73 against 0.25 for null-genre generations (0.76 at guidance
+4; 0.44 even with each genre's own music style). BAS does not pass (marked ``open_issue``): generated own vs
+shuffled 0.210 vs 0.217 at 3000 steps (GT 0.423 vs 0.282; the VAE's own reconstructions 0.33 vs 0.26);
+0.225 vs 0.205 after 6000 steps with raw music; no better with a KL weight of 1e-2, guidance 4 or longer
+training. The beat phase of a window is not linearly readable from its latent (R² < 0.1 in-sample) nor the
+latent from the phase: it is entangled with the move content, which the small denoiser does not learn to
+combine with the music's beat positions at these budgets.
 """
 
 from __future__ import annotations
@@ -72,9 +78,8 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-# The VAE check passes and runs in CI's slow suite (~8 min). The two generation checks (issue 10 §6) do not pass yet
-# at CPU budgets (the denoiser learns the songs' style but not their beats, and ignores the genre one-hot), so they
-# are marked open_issue (``pytest -m open_issue`` runs them, ~15 min).
+# The VAE and genre checks pass and run in CI's slow suite (~8 + ~9 min). The BAS check does not pass yet at CPU
+# budgets (the denoiser does not learn the beat timing), so it is marked open_issue (``pytest -m open_issue``).
 pytestmark = [pytest.mark.timeout(3600)]
 
 SEED = 0
@@ -87,7 +92,7 @@ MINUTES = 32.0  # synthetic motion in all splits
 D_MODEL = 64
 N_LATENT = 4
 VAE_STEPS = 2500
-LATENT_STEPS = 1500
+LATENT_STEPS = 3000
 LATENT_EMA = 0.999  # sample with the EMA weights
 MUSIC_NORM = True  # standardised music features (raw MFCCs swamp the beat channels)
 BATCH = 32
@@ -279,11 +284,13 @@ def test_generated_dances_follow_their_songs_beats(experiment):
     print(f"\n[BAS] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
     print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
     print(f"{'generated':20s}{b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{b['gen_own'] - b['gen_shuffled']:9.4f}")
+    print(f"beats per window: music {b['music_beats']:.1f}, GT motion {b['gt_motion_beats']:.1f}, generated motion "
+          f"{b['gen_motion_beats']:.1f}")
     assert b["gt_own"] > b["gt_shuffled"]  # the data itself is beat-aligned (else the check means nothing)
     assert b["gen_own"] > b["gen_shuffled"]
 
 
-@pytest.mark.open_issue
+@pytest.mark.slow
 def test_genre_condition_produces_the_genres_vocabulary(experiment):
     r = experiment["genre"]
     print(f"\n[genre] classifier: train acc {r['train_acc']:.3f}, GT held-out acc {r['gt_test_acc']:.3f} (GT row)")
@@ -294,4 +301,4 @@ def test_genre_condition_produces_the_genres_vocabulary(experiment):
     print(f"{'conditioned, song genre only':34s}{r['cond_own_rate']:20.3f}")
     print(f"{'null genre, song genre':34s}{r['null_own_rate']:20.3f}")
     assert r["gt_test_acc"] > 0.6  # the classifier recognises held-out GT dances
-    assert r["cond_rate"] > r["null_rate"]
+    assert r["cond_rate"] > r["null_rate"] + 0.15  # well above what the music alone gives
