@@ -91,7 +91,12 @@ def test_vae_only_run_then_diffusion_on_top(tmp_path, data):
         load_dance_model(run)
     text = train_dance("dance", data, run, preset="tiny", **KW)
     assert "Dance VAE" not in text.split("\n", 1)[1] and "latent diffusion: trained 2 steps" in text
-    assert load_dance_model(run).step == 2
+    loaded = load_dance_model(run)
+    assert loaded.step == 2
+    den = loaded.model.denoiser  # the music is standardised with the training set's statistics (N(0, 1) here)
+    assert den.config.music_norm and den.music_stats_set
+    assert float(den.music_mean.abs().max()) < 0.25 and 0.75 < float(den.music_std.min()) <= float(
+        den.music_std.max()) < 1.25
 
 
 def test_bad_inputs(tmp_path, data, song):
