@@ -243,6 +243,11 @@ def test_music_norm_standardises_with_the_set_statistics():
     mu, sd = music_feature_stats(frames)
     torch.testing.assert_close(mu, torch.tensor([3.0, 5.0]))
     torch.testing.assert_close(sd, torch.tensor([(8 / 3) ** 0.5, 0.0]))
+    many = [torch.randn(int(k), 3) * 4 + 2 for k in torch.randint(1, 40, (9,))]  # merged part by part
+    whole = torch.cat(many).double()
+    mu_m, sd_m = music_feature_stats(iter(many))
+    torch.testing.assert_close(mu_m, whole.mean(0).float())
+    torch.testing.assert_close(sd_m, whole.std(0, unbiased=False).float())
     two = LatentDenoiser(latent_denoiser_preset("tiny", music_dim=2, music_norm=True))
     two.set_music_stats(mu, sd)
     torch.testing.assert_close(two.music_std, torch.tensor([(8 / 3) ** 0.5, 1.0]))

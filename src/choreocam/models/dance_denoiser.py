@@ -235,28 +235,39 @@ def timestep_embedding_cos_sin(t: Tensor, dim: int, *, base: float = 10000.0) ->
 
 def music_feature_stats(music: Any) -> tuple[Tensor, Tensor]:
     """Per-channel mean and standard deviation ``(M,)`` of music features: a ``(..., T, M)`` tensor/array or an
-    iterable of ``(T, M)`` ones (e.g. every training window's), over all their frames (float64 sums).
+    iterable of ``(T, M)`` ones (e.g. every training window's), over all their frames. The parts are merged one
+    at a time (Chan et al.'s pairwise update, float64), so memory stays that of one part.
 
     Raises:
         ConfigError: no frames, ragged channel counts, or non-finite values.
     """
-    parts = [music] if isinstance(music, Tensor | np.ndarray) else list(music)
-    arrays = []
+    parts = [music] if isinstance(music, Tensor | np.ndarray) else music
+    count, mean, m2 = 0, None, None
     for a in parts:
         t = torch.as_tensor(np.asarray(a.detach().cpu() if isinstance(a, Tensor) else a), dtype=torch.float64)
         if t.ndim < 2:
             raise ConfigError(f"music_feature_stats: expected (..., T, M) features, got shape {tuple(t.shape)}")
-        arrays.append(t.reshape(-1, t.shape[-1]))
-    if not arrays or sum(a.shape[0] for a in arrays) == 0:
+        t = t.reshape(-1, t.shape[-1])
+        if mean is not None and t.shape[1] != mean.shape[0]:
+            raise ConfigError(f"music_feature_stats: the features disagree on their channel count "
+                              f"({mean.shape[0]} and {t.shape[1]})")
+        if not bool(torch.isfinite(t).all()):
+            raise ConfigError("music_feature_stats: the features contain NaN or infinite values")
+        n = t.shape[0]
+        if n == 0:
+            continue
+        part_mean = t.mean(0)
+        part_m2 = (t - part_mean).square().sum(0)
+        if mean is None:
+            count, mean, m2 = n, part_mean, part_m2
+            continue
+        delta, total = part_mean - mean, count + n
+        mean = mean + delta * (n / total)
+        m2 = m2 + part_m2 + delta.square() * (count * n / total)
+        count = total
+    if mean is None or m2 is None:
         raise ConfigError("music_feature_stats: no music frames")
-    if len({a.shape[1] for a in arrays}) != 1:
-        raise ConfigError(f"music_feature_stats: the features disagree on their channel count "
-                          f"({sorted({a.shape[1] for a in arrays})})")
-    x = torch.cat(arrays)
-    if not bool(torch.isfinite(x).all()):
-        raise ConfigError("music_feature_stats: the features contain NaN or infinite values")
-    mean = x.mean(0)
-    return mean.float(), (x - mean).square().mean(0).sqrt().float()
+    return mean.float(), (m2 / count).sqrt().float()
 
 
 def sinusoidal_positions(n: int, dim: int, *, base: float = 10000.0, device: torch.device | None = None) -> Tensor:
