@@ -261,7 +261,6 @@ class LatentWindowBatches(torch.utils.data.Dataset):
         n = len(self.base)
         if n == 0:
             raise ConfigError("LatentWindowBatches: the window dataset is empty")
-        self.latent_shape = vae.config.latent_shape
         means, logvars = [], []
         was_training = vae.training
         vae.eval()
