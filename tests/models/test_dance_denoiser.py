@@ -265,3 +265,22 @@ def test_music_norm_standardises_with_the_set_statistics():
         music_feature_stats([torch.zeros(2, 3), torch.zeros(2, 4)])
     with pytest.raises(ConfigError, match="music_norm must be a bool"):
         LatentDenoiserConfig(music_norm=1)
+
+
+def test_latent_frames_align_the_latent_tokens_with_their_music():
+    """latent_frames=T: latent token k takes the music position of its segment's centre, L + 1 + ⌊(k + ½)·T/L⌋."""
+    torch.manual_seed(5)
+    cfg = latent_denoiser_preset("tiny", n_latent_tokens=4, latent_frames=10)
+    aligned = LatentDenoiser(cfg).eval()
+    plain = LatentDenoiser(latent_denoiser_preset("tiny", n_latent_tokens=4)).eval()
+    plain.load_state_dict(aligned.state_dict())  # same parameters
+    table = sinusoidal_positions(20, cfg.d_model)
+    torch.testing.assert_close(aligned._head_positions(), table[[5 + 1, 5 + 3, 5 + 6, 5 + 8, 4]])
+    torch.testing.assert_close(plain._head_positions(), table[:5])
+    music = torch.randn(2, 10, cfg.music_dim)
+    z = torch.randn(2, 4, cfg.d_model)
+    assert not torch.allclose(aligned(z, 10, music), plain(z, 10, music))
+    assert LatentDenoiserConfig.from_dict(plain.config.to_dict() | {"latent_frames": 10}) == cfg
+    assert LatentDenoiserConfig.from_dict({"d_model": 32}).latent_frames == 0  # older checkpoints
+    with pytest.raises(ConfigError, match="latent_frames must be 0 or an integer >= n_latent_tokens"):
+        latent_denoiser_preset("tiny", n_latent_tokens=4, latent_frames=3)

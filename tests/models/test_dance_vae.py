@@ -167,3 +167,60 @@ def test_bad_inputs(vae):
         frame_mask(1, 3, mask=torch.zeros(1, 3, dtype=torch.bool))
     with pytest.raises(ConfigError, match="DanceVAEConfig"):
         DanceVAE(dataclasses.asdict(dance_vae_preset("tiny")))  # type: ignore[arg-type]
+
+
+def test_local_latent_layout_is_local():
+    """latent_layout="local": token k encodes segment k only; a latent token reaches the frames of the segments
+    within n_layers × local_reach of its own (self-attention adds local_reach per layer)."""
+    torch.manual_seed(3)
+    cfg = dance_vae_preset("tiny", n_latent_tokens=8, latent_layout="local")
+    vae = DanceVAE(cfg).eval()
+    four = DanceVAE(dataclasses.replace(cfg, n_latent_tokens=4))
+    assert four.segments(10).tolist() == [0, 0, 0, 1, 1, 2, 2, 2, 3, 3]  # ⌊t·L/T⌋
+    x = torch.randn(2, 40, 219)  # 8 segments of 5 frames
+    mu, logvar = vae.encode(x)
+    x2 = x.clone()
+    x2[:, 10:15] += 1.0  # segment 2
+    mu2, logvar2 = vae.encode(x2)
+    changed = ((mu2 - mu).abs().amax(dim=(0, 2)) > 0) | ((logvar2 - logvar).abs().amax(dim=(0, 2)) > 0)
+    assert changed.tolist() == [k == 2 for k in range(8)]
+    z = mu.clone()
+    z[:, 1] += 1.0
+    diff = (vae.decode(z, 40) - vae.decode(mu, 40)).abs().amax(dim=(0, 2)).reshape(8, 5).amax(dim=1)
+    reach = cfg.n_layers * cfg.local_reach  # 3
+    assert (diff[: 1 + reach + 1] > 0).all() and (diff[1 + reach + 1:] == 0).all()
+    glob = DanceVAE(dataclasses.replace(cfg, latent_layout="global")).eval()
+    glob.load_state_dict(vae.state_dict())  # same parameters: the layout is only a mask
+    assert not torch.allclose(glob.encode(x)[0], mu)
+
+
+def test_local_latent_layout_with_padding():
+    torch.manual_seed(4)
+    vae = DanceVAE(dance_vae_preset("tiny", n_latent_tokens=4, latent_layout="local", local_reach=0)).eval()
+    x = torch.randn(2, 20, 219)
+    lengths = torch.tensor([20, 3])  # row 1: segments 1–3 are all padding
+    mu, logvar = vae.encode(x, lengths=lengths)
+    junk = x.clone()
+    junk[1, 3:] = 1e3
+    mu_j, _ = vae.encode(junk, lengths=lengths)
+    assert torch.isfinite(mu).all() and torch.isfinite(logvar).all()
+    torch.testing.assert_close(mu_j, mu)
+    out = vae.decode(mu, 20, lengths=lengths)
+    assert torch.isfinite(out).all() and torch.count_nonzero(out[1, 3:]) == 0
+    vae.train()
+    x_hat, *_ = vae(x, lengths=lengths)
+    x_hat.sum().backward()
+    assert all(torch.isfinite(p.grad).all() for p in vae.parameters() if p.grad is not None)
+
+
+def test_local_latent_layout_errors():
+    with pytest.raises(ConfigError, match="latent_layout must be 'global' or 'local'"):
+        DanceVAEConfig(latent_layout="temporal")
+    with pytest.raises(ConfigError, match="local_reach must be an integer >= 0"):
+        DanceVAEConfig(local_reach=-1)
+    vae = DanceVAE(dance_vae_preset("tiny", n_latent_tokens=4, latent_layout="local"))
+    with pytest.raises(ConfigError, match="needs windows of at least 4 frames, got 3"):
+        vae.encode(torch.randn(1, 3, 219))
+    with pytest.raises(ConfigError, match="needs windows of at least 4 frames, got 2"):
+        vae.decode(torch.randn(1, 4, 32), 2)
+    assert DanceVAEConfig.from_dict({"n_latent_tokens": 2}).latent_layout == "global"  # older checkpoints

@@ -91,6 +91,7 @@ TEST_STRIDE = 20
 MINUTES = 32.0  # synthetic motion in all splits
 D_MODEL = 64
 N_LATENT = 4
+LATENT_LAYOUT = "global"
 VAE_STEPS = 2500
 LATENT_STEPS = 3000
 LATENT_EMA = 0.999  # sample with the EMA weights
@@ -159,7 +160,8 @@ def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     # 1. the VAE
     t0 = time.perf_counter()
     torch.manual_seed(seed)
-    vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0, n_latent_tokens=N_LATENT)
+    vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0, n_latent_tokens=N_LATENT,
+                               latent_layout=LATENT_LAYOUT)
     norm = fit_motion_normalizer(train, kind="zscore")
     vae_task = DanceVAETask(DanceVAETaskConfig(model=vae_cfg, reconstruction="l2", kl_weight=KL_WEIGHT),
                             normalizer=norm)
@@ -193,7 +195,8 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, n_latent_tokens=N_LATENT, ffn_dim=2 * D_MODEL,
                                      n_layers=4, music_dim=35, n_genres=len(GENRES), dropout=0.0,
                                      music_encoder_dim=D_MODEL, music_encoder_ffn_dim=2 * D_MODEL,
-                                     time_embed_dim=D_MODEL, music_norm=MUSIC_NORM)
+                                     time_embed_dim=D_MODEL, music_norm=MUSIC_NORM,
+                                     latent_frames=FRAMES if LATENT_LAYOUT == "local" else 0)
     lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=MUSIC_DROP,
                                                     genre_drop=GENRE_DROP, null_drop=NULL_DROP,
                                                     latent_target=LATENT_TARGET), vae, normalizer=norm,

@@ -442,7 +442,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
             if isinstance(vae_info, Mapping) and vae_info.get("window") not in (None, d.window):
                 warnings.warn(f"{vae_dir}: the VAE was trained on {vae_info.get('window')}-frame windows, the "
                               f"diffusion stage gets {d.window}", stacklevel=2)
-            den = dataclasses.replace(den_cfg, d_model=vae.config.d_model, n_latent_tokens=vae.config.n_latent_tokens)
+            den = dataclasses.replace(den_cfg, d_model=vae.config.d_model, n_latent_tokens=vae.config.n_latent_tokens,
+                                      latent_frames=d.window if vae.config.latent_layout == "local" else 0)
             lcfg = LatentTaskConfig(denoiser=den, genre_map=d.genre_map)
             task = LatentDiffusionRunTask(lcfg, vae, normalizer=norm, run_info=info,
                                           music_stats=_music_stats(d.train))

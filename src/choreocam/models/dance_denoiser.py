@@ -24,7 +24,9 @@ per-frame music features ``m (B, T, music_dim)`` and optionally a genre index ``
      so its parameter count (9 631 744) excludes it: ``cfg_null=False``.
 
 3. Sequence ``[z_t (L tokens), time (1), music (T)]``; fixed sinusoidal positions (sin on even, cos on odd
-   channels, base 10⁴) are added, then dropout.
+   channels, base 10⁴) are added, then dropout. Positions ``0 … L + T``, or with ``latent_frames`` (a
+   time-local latent, our option) latent token k at its segment centre's music position
+   ``L + 1 + ⌊(k + ½)·latent_frames/L⌋``.
 4. ``n_layers`` (9) ``torch.nn.TransformerEncoderLayer`` (post-norm, or pre-norm with ``norm_first``; d,
    ``n_heads`` 4, FFN 1024, GELU, dropout), no final norm, no mask.
 5. Output tokens ``0 … L − 1`` are the predicted noise ε̂ ``(B, L, d)``.
@@ -123,6 +125,11 @@ class LatentDenoiserConfig:
     the music path. Our decision, off in the presets: the references feed the features raw (spec §1.6, §1.8), and
     the raw librosa MFCCs are about 100× larger than the onset, peak and beat channels of ``fact35`` (and the genre
     one-hot added beside them), which Adam's per-weight steps then cannot make up within a short training."""
+    latent_frames: int = 0
+    """0 (the paper's): the latent tokens take positions ``0 … L − 1``. T > 0, for a time-local latent of
+    T-frame windows (``DanceVAEConfig.latent_layout="local"``; our option): latent token k takes the position of
+    the music frame at the centre of its segment, ``L + 1 + ⌊(k + ½)·T/L⌋``, so that each latent token and the
+    music it must follow share one time code."""
     max_positions: int = 5000
     """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
     layer_norm_eps: float = 1e-5
@@ -136,6 +143,10 @@ class LatentDenoiserConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"LatentDenoiserConfig.{name} must be a positive integer, got {value!r}")
+        if isinstance(self.latent_frames, bool) or not isinstance(self.latent_frames, int) or not (
+                self.latent_frames == 0 or self.latent_frames >= self.n_latent_tokens):
+            raise ConfigError(f"LatentDenoiserConfig.latent_frames must be 0 or an integer >= n_latent_tokens "
+                              f"({self.n_latent_tokens}), got {self.latent_frames!r}")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
         for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm"):
@@ -425,6 +436,16 @@ class LatentDenoiser(nn.Module):
             raise ConfigError(f"LatentDenoiser: {name} must be a ({rows},) bool tensor, got {shape}")
         return keep.to(device=device, dtype=torch.bool)
 
+    def _head_positions(self) -> Tensor:
+        """``(L + 1, d)`` positions of the latent tokens and the time token (``latent_frames``)."""
+        c = self.config
+        n_latent = c.n_latent_tokens
+        if not c.latent_frames:
+            return self._positions(0, n_latent + 1, c.d_model, self.positions)
+        centres = ((2 * torch.arange(n_latent) + 1) * c.latent_frames) // (2 * n_latent)
+        rows = torch.cat([n_latent + 1 + centres, torch.tensor([n_latent])]).to(self.positions.device)
+        return self._positions(0, int(rows.max()) + 1, c.d_model, self.positions).index_select(0, rows)
+
     def _positions(self, start: int, n: int, dim: int, table: Tensor) -> Tensor:
         if start + n <= table.shape[0]:
             return table[start:start + n]
@@ -553,8 +574,7 @@ class LatentDenoiser(nn.Module):
         if tuple(t.shape) != (n_rows,):
             raise ConfigError(f"LatentDenoiser: t must be a scalar or have shape ({n_rows},), got {tuple(t.shape)}")
         time = self.time_mlp(timestep_embedding_cos_sin(t, c.time_embed_dim).to(z_t.dtype))[:, None, :]
-        head = torch.cat([z_t, time], dim=1) + self._positions(0, c.n_latent_tokens + 1, c.d_model,
-                                                                self.positions).to(z_t.dtype)
+        head = torch.cat([z_t, time], dim=1) + self._head_positions().to(z_t.dtype)
         short = None if cache.short is None else cache.short.to(z_t.device)
         if short is None or not bool(short.any()):
             return self._stack(torch.cat([head, cache.tokens.to(z_t.dtype)], dim=1))

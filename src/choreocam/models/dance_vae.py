@@ -34,6 +34,16 @@ learned ``L × d`` position table (N(0, 0.02²) init) so that the latent tokens 
 there is none and the parameter count is the release's (18 008 024 for ``input_dim = 216``;
 18 009 563 for the paper's 219).
 
+**Local latent layout** (``latent_layout="local"``, our option; the paper's latent is global). The T frames are
+cut into L contiguous segments, frame t in segment ``⌊t·L/T⌋`` (T the padded length). Every attention of the
+encoder is block-diagonal by segment (token pair k and the frames of segment k see only each other), so latent
+token k is a function of segment k alone. In the decoder, each frame's self- and cross-attention see the frames
+and latent tokens of the segments within ``local_reach`` (r) of its own, so after n layers latent token k
+reaches the frames of segments ``k ± n·r``. The parameters are the same as the global layout's; only the
+attention masks differ. A time-local latent lets a denoiser line each latent token up with its music
+(``LatentDenoiserConfig.latent_frames``), which a global latent, where the beat phase is entangled with the move
+content, does not.
+
 Everything runs batch-first on ``torch.nn.TransformerEncoderLayer`` / ``TransformerDecoderLayer``
 (their parameter names; PyTorch's fused inference path may run them in eval mode). Padded frames
 never influence valid ones: they are masked out as keys everywhere, and each frame's output depends
@@ -102,7 +112,20 @@ class DanceVAEConfig:
     narrow (−6: σ ≈ 0.05 instead of ≈ 1): the final LayerNorm normalises the μ and log σ² tokens alike, so
     without it σ shrinks only as fast as the LayerNorm's bias can move, thousands of steps."""
 
+    latent_layout: str = "global"
+    """``"global"`` (the paper's): every latent token may carry any part of the window. ``"local"`` (our option):
+    the window's T frames are cut into L contiguous segments (frame t in segment ``⌊t·L/T⌋``, T the padded
+    length) and latent token k encodes segment k only; the decoder rebuilds each frame from the latent tokens and
+    frames of the segments within ``local_reach`` of its own (module docstring). A latent laid out in time, which a
+    denoiser can align with the music frame by frame (``LatentDenoiserConfig.latent_frames``)."""
+    local_reach: int = 1
+    """With ``latent_layout="local"``: how many neighbouring segments on each side the decoder sees (≥ 0)."""
+
     def __post_init__(self) -> None:
+        if self.latent_layout not in ("global", "local"):
+            raise ConfigError(f"DanceVAEConfig.latent_layout must be 'global' or 'local', got {self.latent_layout!r}")
+        if isinstance(self.local_reach, bool) or not isinstance(self.local_reach, int) or self.local_reach < 0:
+            raise ConfigError(f"DanceVAEConfig.local_reach must be an integer >= 0, got {self.local_reach!r}")
         if self.position_init not in ("uniform", "sinusoidal"):
             raise ConfigError(f"DanceVAEConfig.position_init must be 'uniform' or 'sinusoidal', "
                               f"got {self.position_init!r}")
@@ -311,6 +334,31 @@ class DanceVAE(nn.Module):
             got = tuple(z.shape) if isinstance(z, Tensor) else type(z).__name__
             raise ConfigError(f"DanceVAE: latents must have shape (B, {shape[0]}, {shape[1]}), got {got}")
 
+    def segments(self, n_frames: int, *, device: torch.device | None = None) -> Tensor:
+        """``(n_frames,)`` int64: the latent segment ``⌊t·L/n_frames⌋`` of each frame (``latent_layout="local"``).
+
+        Raises:
+            ConfigError: fewer frames than latent tokens.
+        """
+        n_latent = self.config.n_latent_tokens
+        if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < n_latent:
+            raise ConfigError(f"DanceVAE: a local latent of {n_latent} tokens needs windows of at least {n_latent} "
+                              f"frames, got {n_frames!r}")
+        return torch.div(torch.arange(n_frames, device=device) * n_latent, n_frames, rounding_mode="floor")
+
+    def _local_mask(self, q_seg: Tensor, k_seg: Tensor, reach: int, key_pad: Tensor | None = None) -> Tensor:
+        """Attention mask (True = blocked) of queries and keys in segments more than ``reach`` apart.
+
+        With ``key_pad`` ``(B, S)`` (self-attention, True = padded) padded keys are blocked too, except each
+        query's own key (a padded query then still has a key: no NaN), as one ``(B·heads, S, S)`` mask.
+        """
+        blocked = (q_seg[:, None] - k_seg[None, :]).abs() > reach
+        if key_pad is None or not bool(key_pad.any()):
+            return blocked
+        eye = torch.eye(blocked.shape[0], dtype=torch.bool, device=blocked.device)
+        full = (blocked[None] | key_pad[:, None, :]) & ~eye[None]
+        return full.repeat_interleave(self.config.n_heads, dim=0)
+
     # -- the three parts ----------------------------------------------------------------------------
     def encode(self, x: Tensor, *, lengths: Tensor | None = None, mask: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Posterior parameters of a batch of windows.
@@ -335,7 +383,12 @@ class DanceVAE(nn.Module):
         tokens = torch.cat([self.dist_tokens.to(h.dtype).expand(b, -1, -1), h], dim=1)
         tokens = tokens + self.encoder_positions[: n + n_dist].to(h.dtype)
         pad = torch.cat([torch.zeros(b, n_dist, dtype=torch.bool, device=x.device), ~valid], dim=1)
-        out = self.encoder(tokens, src_key_padding_mask=pad)
+        if c.latent_layout == "global":
+            out = self.encoder(tokens, src_key_padding_mask=pad)
+        else:  # block-diagonal: token pair k and the frames of segment k see only each other
+            lat = torch.arange(c.n_latent_tokens, device=x.device)
+            seg = torch.cat([lat, lat, self.segments(n, device=x.device)])
+            out = self.encoder(tokens, src_mask=self._local_mask(seg, seg, 0, pad))
         return out[:, : c.n_latent_tokens], out[:, c.n_latent_tokens: n_dist] + c.logvar_offset
 
     @staticmethod
@@ -378,7 +431,13 @@ class DanceVAE(nn.Module):
         valid = frame_mask(b, n_frames, lengths=lengths, mask=mask, device=z.device)
         queries = self.decoder_positions[:n_frames].to(z.dtype).expand(b, -1, -1)  # zeros + positions
         memory = z if self.latent_positions is None else z + self.latent_positions.to(z.dtype)
-        out = self.decoder(queries, memory=memory, tgt_key_padding_mask=~valid)
+        if c.latent_layout == "global":
+            out = self.decoder(queries, memory=memory, tgt_key_padding_mask=~valid)
+        else:  # each frame sees the frames and latent tokens of the segments within local_reach of its own
+            seg = self.segments(n_frames, device=z.device)
+            lat = torch.arange(c.n_latent_tokens, device=z.device)
+            out = self.decoder(queries, memory=memory, tgt_mask=self._local_mask(seg, seg, c.local_reach, ~valid),
+                               memory_mask=self._local_mask(seg, lat, c.local_reach))
         return self.output_proj(out) * valid[..., None].to(z.dtype)
 
     def forward(self, x: Tensor, *, lengths: Tensor | None = None, mask: Tensor | None = None,
