@@ -284,3 +284,24 @@ def test_latent_frames_align_the_latent_tokens_with_their_music():
     assert LatentDenoiserConfig.from_dict({"d_model": 32}).latent_frames == 0  # older checkpoints
     with pytest.raises(ConfigError, match="latent_frames must be 0 or an integer >= n_latent_tokens"):
         latent_denoiser_preset("tiny", n_latent_tokens=4, latent_frames=3)
+
+
+def test_latent_music_adds_each_segments_mean_music_token():
+    """latent_music: denoising z equals the plain aligned model denoising z + the segment means of the music tokens;
+    rows without music tokens (every condition dropped) get nothing added."""
+    torch.manual_seed(6)
+    cfg = latent_denoiser_preset("tiny", n_latent_tokens=4, latent_frames=12, latent_music=True, n_genres=2)
+    with_music = LatentDenoiser(cfg).eval()
+    plain = LatentDenoiser(latent_denoiser_preset("tiny", n_latent_tokens=4, latent_frames=12, n_genres=2)).eval()
+    plain.load_state_dict(with_music.state_dict())
+    music, z = torch.randn(3, 12, cfg.music_dim), torch.randn(3, 4, cfg.d_model)
+    keep = torch.tensor([True, True, False])
+    cache = with_music.encode_conditions(music, torch.tensor([0, 1, 1]), keep, keep)
+    pooled = cache.tokens.reshape(3, 4, 3, cfg.d_model).mean(dim=2)  # 4 segments of 3 frames
+    pooled[2] = 0.0  # the short row has no music tokens
+    with torch.no_grad():
+        torch.testing.assert_close(with_music.denoise(z, 7, cache), plain.denoise(z + pooled, 7, cache))
+    with pytest.raises(ConfigError, match="latent_music needs a time-local latent"):
+        latent_denoiser_preset("tiny", latent_music=True)
+    with pytest.raises(ConfigError, match="latent_music needs at least 4 music frames, got 3"):
+        with_music(z, 7, torch.randn(3, 3, cfg.music_dim))

@@ -130,6 +130,10 @@ class LatentDenoiserConfig:
     T-frame windows (``DanceVAEConfig.latent_layout="local"``; our option): latent token k takes the position of
     the music frame at the centre of its segment, ``L + 1 + ⌊(k + ½)·T/L⌋``, so that each latent token and the
     music it must follow share one time code."""
+    latent_music: bool = False
+    """With ``latent_frames`` (our option): each latent token also gets the mean of the music tokens of its own
+    segment (frames t with ``⌊t·L/T⌋ = k``) added to its input, a direct frame-aligned path from the music to the
+    latent token that has to follow it (attention alone must first learn to find those frames)."""
     max_positions: int = 5000
     """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
     layer_norm_eps: float = 1e-5
@@ -147,9 +151,11 @@ class LatentDenoiserConfig:
                 self.latent_frames == 0 or self.latent_frames >= self.n_latent_tokens):
             raise ConfigError(f"LatentDenoiserConfig.latent_frames must be 0 or an integer >= n_latent_tokens "
                               f"({self.n_latent_tokens}), got {self.latent_frames!r}")
+        if self.latent_music is True and not self.latent_frames:
+            raise ConfigError("LatentDenoiserConfig: latent_music needs a time-local latent (latent_frames > 0)")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
-        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm"):
+        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm", "latent_music"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         if self.n_genres and not self.music_encoder:
@@ -577,13 +583,25 @@ class LatentDenoiser(nn.Module):
         head = torch.cat([z_t, time], dim=1) + self._head_positions().to(z_t.dtype)
         short = None if cache.short is None else cache.short.to(z_t.device)
         if short is None or not bool(short.any()):
-            return self._stack(torch.cat([head, cache.tokens.to(z_t.dtype)], dim=1))
+            return self._stack(self._sequence(head, cache.tokens.to(z_t.dtype)))
         full, part = (~short).nonzero().squeeze(-1), short.nonzero().squeeze(-1)
         out = z_t.new_zeros(z_t.shape).index_copy(0, part, self._stack(head.index_select(0, part)))
         if full.numel():
-            seq = torch.cat([head.index_select(0, full), cache.tokens.index_select(0, full).to(z_t.dtype)], dim=1)
+            seq = self._sequence(head.index_select(0, full), cache.tokens.index_select(0, full).to(z_t.dtype))
             out = out.index_copy(0, full, self._stack(seq))
         return out
+
+    def _sequence(self, head: Tensor, tokens: Tensor) -> Tensor:
+        """``[head, music tokens]``; with ``latent_music`` each latent token plus its segment's mean music token."""
+        if not self.config.latent_music:
+            return torch.cat([head, tokens], dim=1)
+        n_latent, n_frames = self.config.n_latent_tokens, tokens.shape[1]
+        if n_frames < n_latent:
+            raise ConfigError(f"LatentDenoiser: latent_music needs at least {n_latent} music frames, got {n_frames}")
+        seg = torch.div(torch.arange(n_frames, device=tokens.device) * n_latent, n_frames, rounding_mode="floor")
+        count = torch.bincount(seg, minlength=n_latent).to(tokens.dtype)
+        pooled = tokens.new_zeros(tokens.shape[0], n_latent, tokens.shape[2]).index_add(1, seg, tokens)
+        return torch.cat([head[:, :n_latent] + pooled / count[:, None], head[:, n_latent:], tokens], dim=1)
 
     def _stack(self, x: Tensor) -> Tensor:
         """Dropout, the main transformer stack, the latent tokens of its output."""
