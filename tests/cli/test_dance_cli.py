@@ -83,6 +83,27 @@ def test_two_stages_then_generate_each_format(tmp_path, data, song):
     assert "latent diffusion: trained 1 steps (now at step 3)" in text and "Dance VAE" not in text
 
 
+def test_a_local_latent_from_the_command_line(tmp_path, data):
+    run = tmp_path / "run"
+    text = train_dance("dance", data, run, preset="tiny", latent_tokens=8, latent_layout="local", **KW)
+    assert "latent diffusion: trained 2 steps" in text
+    loaded = load_dance_model(run)
+    vae, den = loaded.model.vae.config, loaded.model.denoiser.config
+    assert (vae.n_latent_tokens, vae.latent_layout) == (8, "local") and den.n_latent_tokens == 8
+    assert den.latent_frames == loaded.window == 200  # each latent token at its segment's music position
+    text = train_dance("dance", None, Path("unused"), preset="tiny", latent_tokens=8, latent_layout="local",
+                       **{**KW, "dry_run": True})  # FLOPs on the meta device, with the local masks
+    assert "Dance VAE" in text and "latent denoiser" in text
+    with pytest.raises(UsageError, match="holds a trained Dance VAE, whose latent is fixed"):
+        train_dance("dance", data, tmp_path / "run", preset="tiny", latent_tokens=4, **{**KW, "resume": True})
+    with pytest.raises(UsageError, match="--latent-layout must be global or local"):
+        train_dance("dance-vae", data, tmp_path / "r2", preset="tiny", latent_layout="temporal", **KW)
+    with pytest.raises(UsageError, match="--latent-tokens must be a positive integer"):
+        train_dance("dance-vae", data, tmp_path / "r2", preset="tiny", latent_tokens=0, **KW)
+    with pytest.raises(UsageError, match="EDGE has no latent"):
+        train_dance("dance", data, tmp_path / "r2", preset="edge-tiny", latent_layout="local", **KW)
+
+
 @pytest.mark.slow
 def test_vae_only_run_then_diffusion_on_top(tmp_path, data):
     run = tmp_path / "run"

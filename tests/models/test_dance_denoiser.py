@@ -301,6 +301,8 @@ def test_latent_music_adds_each_segments_mean_music_token():
     pooled[2] = 0.0  # the short row has no music tokens
     with torch.no_grad():
         torch.testing.assert_close(with_music.denoise(z, 7, cache), plain.denoise(z + pooled, 7, cache))
+    flops = latent_denoiser_flops(cfg, 12)  # the meta device (no data-dependent steps)
+    assert flops["denoise"] > flops["denoise_unconditional"] > 0
     with pytest.raises(ConfigError, match="latent_music needs a time-local latent"):
         latent_denoiser_preset("tiny", latent_music=True)
     with pytest.raises(ConfigError, match="latent_music needs at least 4 music frames, got 3"):

@@ -17,6 +17,8 @@ each printing its table (``pytest -s``) with the ground-truth row beside:
    ground-truth train windows rates dances generated with a requested genre (every genre requested for every
    held-out song) as that genre more often than the same songs' null-genre generations, which are rated
    against the same requests (chance = 1/4 when the null-genre dance follows only the music).
+4. BAS of the EDGE-style baseline (issue 10 §5: x₀-prediction on the 151-d motion with its four losses, d 64,
+   4 decoder layers) trained on the same data (``edge_experiment``): own songs > shuffled songs by a margin.
 
 Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off; a
 32-minute dataset with train windows every 4 frames (about 6000); every song in one music style (``funk``, no
@@ -56,24 +58,29 @@ from choreocam.audio.aistpp import AISTPP_GENRES, parse_aistpp_name
 from choreocam.audio.beats import beats
 from choreocam.audio.io import load_audio
 from choreocam.data.aistpp import AistppProtocol, AistppWindowDataset, collate_dance_windows
-from choreocam.data.representations import decode_enchantdance219
+from choreocam.data.representations import decode_edge151, decode_enchantdance219
 from choreocam.data.windows import WindowSpec
 from choreocam.evaluation.beat_align import beat_align_score, motion_beats
 from choreocam.evaluation.genre_motion import fit_genre_classifier, genre_motion_features
 from choreocam.geometry.smpl import smpl_forward_kinematics
 from choreocam.models.dance_denoiser import latent_denoiser_preset, music_feature_stats
 from choreocam.models.dance_vae import dance_vae_preset
+from choreocam.models.edge_denoiser import edge_denoiser_preset
 from choreocam.pipelines.synth_smpl import synth_aistpp
 from choreocam.training.config import TrainConfig
 from choreocam.training.dance_tasks import (
     DanceVAETask,
     DanceVAETaskConfig,
     DanceWindowBatches,
+    EdgeTask,
+    EdgeTaskConfig,
     LatentDiffusionTask,
     LatentTaskConfig,
     LatentWindowBatches,
     fit_motion_normalizer,
+    load_edge_dance,
     load_latent_dance,
+    sample_edge_dance,
     sample_latent_dance,
 )
 from choreocam.training.engine import fit
@@ -105,6 +112,10 @@ GENRE_DROP = 0.1
 NULL_DROP = 0.1
 LATENT_TARGET = "sample"
 KL_WEIGHT = 1e-4  # the release's
+EDGE_STEPS = 3000  # the EDGE-style baseline's BAS check: d 64, 4 decoder layers, EMA weights
+EDGE_LAYERS = 4
+EDGE_SAMPLES = 5  # generations per held-out window
+EDGE_MARGIN = 0.01
 MUSIC_STYLE = "funk"  # every song in one style (none of the four genres' own): the music does not give the genre away
 
 
@@ -259,6 +270,46 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     return {"bas": bas, "genre": genre, "timings": timings, "n_test": n}
 
 
+def run_edge_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
+    """Train the EDGE-style baseline (issue 10 §5: x₀-prediction on the 151-d motion, its four losses) on the same
+    data, generate for the held-out songs and score BAS as :func:`run_generation_experiment` does."""
+    root = v["root"]
+    t_start = time.perf_counter()
+
+    def protocol(stride: int) -> AistppProtocol:
+        return AistppProtocol(f"edge-{FPS:g}fps", WindowSpec(FRAMES, stride, fps=FPS), int(60 // FPS), "edge151")
+
+    train = AistppWindowDataset(root, split="train", protocol=protocol(TRAIN_STRIDE), music_kind="fact35")
+    test = AistppWindowDataset(root, split="test", protocol=protocol(TEST_STRIDE), music_kind="fact35")
+    norm = fit_motion_normalizer(train)  # EDGE's min–max scaler
+    torch.manual_seed(seed)
+    cfg = edge_denoiser_preset("edge-tiny", music_features="fact35", seq_len=FRAMES, d_model=D_MODEL,
+                               ffn_dim=2 * D_MODEL, n_decoder_layers=EDGE_LAYERS, dropout=0.0)
+    task = EdgeTask(EdgeTaskConfig(model=cfg, music_drop=0.25), normalizer=norm)  # EDGE's dropout and losses
+    fit(task, DanceWindowBatches(train), None, _train_cfg(EDGE_STEPS, seed, ema=LATENT_EMA), workdir / "edge")
+    model, norm, _ = load_edge_dance(workdir / "edge", ema=True)
+    train_s = time.perf_counter() - t_start
+    tb = collate_dance_windows([test[i] for i in range(len(test))])
+    gen = sample_edge_dance(model, tb.music.repeat(EDGE_SAMPLES, 1, 1), steps=SAMPLE_STEPS, guidance=GUIDANCE,
+                            generator=torch.Generator().manual_seed(seed + 2), normalizer=norm)
+
+    def joints(vectors: torch.Tensor) -> np.ndarray:
+        return np.asarray(decode_edge151(np.asarray(vectors, dtype=np.float64)).joints())
+
+    j_gt, j_gen = joints(tb.motion), joints(gen)
+    song_beats = _song_beats(root, list(test.names))
+    mids = [parse_aistpp_name(test.names[s]).music_id for s in tb.sequence.numpy()]
+    own = [_window_beats(song_beats[m], int(st)) for m, st in zip(mids, tb.start.numpy(), strict=True)]
+    rng = np.random.default_rng(seed)
+    n = len(own)
+    shuffled = [own[int(rng.choice([k for k in range(n) if mids[k] != mids[i]]))] for i in range(n)]
+    return {"gt_own": _bas(j_gt, own), "gt_shuffled": _bas(j_gt, shuffled),
+            "gen_own": _bas(j_gen, own * EDGE_SAMPLES), "gen_shuffled": _bas(j_gen, shuffled * EDGE_SAMPLES),
+            "gt_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gt])),
+            "gen_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gen])),
+            "n_test": n, "timings": {"train": train_s, "total": time.perf_counter() - t_start}}
+
+
 @pytest.fixture(scope="module")
 def vae_experiment(tmp_path_factory):
     return run_vae_experiment(tmp_path_factory.mktemp("dance_vae"))
@@ -279,6 +330,25 @@ def test_vae_reconstructs_held_out_windows(vae_experiment):
     print(f"{'GT (held-out variation)':24s}{e['variation_cm']:16.2f}")
     print(f"{'VAE reconstruction':24s}{e['rec_err_cm']:16.2f}   ratio {ratio:.3f} (< 0.3)")
     assert ratio < 0.3
+
+
+@pytest.fixture(scope="module")
+def edge_experiment(vae_experiment, tmp_path_factory):
+    return run_edge_experiment(tmp_path_factory.mktemp("dance_edge"), vae_experiment)
+
+
+@pytest.mark.slow
+def test_edge_baseline_follows_its_songs_beats(edge_experiment):
+    """The per-frame baseline learns the beat timing on this data at this budget (the latent model does not yet)."""
+    b = edge_experiment
+    print(f"\n[BAS, EDGE baseline] {b['n_test']} held-out windows × {EDGE_SAMPLES}; timings (s) "
+          f"{ {k: round(v, 1) for k, v in b['timings'].items()} }")
+    print(f"{'':20s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
+    print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
+    print(f"{'EDGE generated':18s}  {b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{b['gen_own'] - b['gen_shuffled']:9.4f}")
+    print(f"motion beats per window: GT {b['gt_motion_beats']:.1f}, generated {b['gen_motion_beats']:.1f}")
+    assert b["gt_own"] > b["gt_shuffled"] + 0.05
+    assert b["gen_own"] > b["gen_shuffled"] + EDGE_MARGIN
 
 
 @pytest.mark.open_issue

@@ -288,8 +288,8 @@ def _music_stats(windows: Any, most: int = 2048) -> Any:
     return music_feature_stats(windows[int(i)].music for i in idx)
 
 
-def _configs(preset: str, music_features: str) -> tuple[Any, Any, Any]:
-    """(VAE config, latent denoiser config) or (None, None, EDGE config) of a preset."""
+def _configs(preset: str, music_features: str, vae_overrides: Mapping[str, Any] | None = None) -> tuple[Any, Any, Any]:
+    """(VAE config, latent denoiser config) or (None, None, EDGE config) of a preset (VAE fields overridden)."""
     if preset.startswith("edge"):
         from choreocam.models.edge_denoiser import edge_denoiser_preset
 
@@ -297,7 +297,7 @@ def _configs(preset: str, music_features: str) -> tuple[Any, Any, Any]:
     from choreocam.models.dance_denoiser import latent_denoiser_preset
     from choreocam.models.dance_vae import dance_vae_preset
 
-    vae = dance_vae_preset(preset)
+    vae = dance_vae_preset(preset, **dict(vae_overrides or {}))
     den = latent_denoiser_preset(preset, music_dim=FEATURE_DIMS[music_features], d_model=vae.d_model,
                                  n_latent_tokens=vae.n_latent_tokens, music_norm=True)
     return vae, den, None
@@ -350,7 +350,7 @@ def _summary(name: str, result: Any) -> str:
 def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset: str, music_features: str = "fact35",
                 devices: int = 1, precision: str = "32", max_steps: int | None = None,
                 max_minutes: float | None = None, batch_size: int = 64, resume: bool = False, dry_run: bool = False,
-                seed: int = 0) -> str:
+                seed: int = 0, latent_tokens: int | None = None, latent_layout: str | None = None) -> str:
     """``choreocam train dance-vae`` (``stage="dance-vae"``) and ``train dance`` (``stage="dance"``).
 
     Args:
@@ -362,6 +362,9 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         music_features: ``fact35`` (default), ``bailando438`` or ``jukebox``.
         devices, precision, max_steps, max_minutes, batch_size, resume, seed: as ``train camera``.
         dry_run: print the parameters and FLOPs per window and exit.
+        latent_tokens, latent_layout: the VAE's ``n_latent_tokens`` and ``latent_layout`` (``global`` / ``local``)
+            instead of the preset's (the VAE stage only; the diffusion stage follows the trained VAE, and with a
+            local latent puts each latent token at its segment's music position).
 
     Raises:
         UsageError: bad options, a dataset of another layout, no step or time limit, a non-empty stage folder
@@ -374,6 +377,17 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
     if preset not in DANCE_PRESETS:
         raise UsageError(f"--preset must be one of {', '.join(DANCE_PRESETS)}, got {preset!r}")
     edge = preset.startswith("edge")
+    vae_overrides: dict[str, Any] = {}
+    if latent_tokens is not None:
+        if isinstance(latent_tokens, bool) or not isinstance(latent_tokens, int) or latent_tokens < 1:
+            raise UsageError(f"--latent-tokens must be a positive integer, got {latent_tokens!r}")
+        vae_overrides["n_latent_tokens"] = latent_tokens
+    if latent_layout is not None:
+        if latent_layout not in ("global", "local"):
+            raise UsageError(f"--latent-layout must be global or local, got {latent_layout!r}")
+        vae_overrides["latent_layout"] = latent_layout
+    if vae_overrides and edge:
+        raise UsageError("--latent-tokens / --latent-layout are Dance VAE options; EDGE has no latent")
     if stage == "dance-vae" and edge:
         raise UsageError("EDGE has no VAE stage; train it with `choreocam train dance --preset edge`")
     if precision not in PRECISIONS:
@@ -384,7 +398,7 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         raise UsageError(f"--music-features: {err}") from None
     data = None if data is None else Path(data)
     lay = _detect_layout(data, layout)
-    vae_cfg, den_cfg, edge_cfg = _configs(preset, music_features)
+    vae_cfg, den_cfg, edge_cfg = _configs(preset, music_features, vae_overrides)
     if dry_run:
         return _dry_run(stage, preset, music_features, _geometry(lay, edge)[1], vae_cfg, den_cfg, edge_cfg)
     if data is None:
@@ -403,6 +417,9 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         stages = ["vae"]
     else:
         stages = ["diffusion"] if _is_run(vae_dir) else ["vae", "diffusion"]
+    if vae_overrides and "vae" not in stages:
+        raise UsageError(f"{vae_dir}: holds a trained Dance VAE, whose latent is fixed; --latent-tokens / "
+                         f"--latent-layout apply to a VAE stage only")
     if stages == ["vae", "diffusion"] and vae_dir.exists() and any(vae_dir.iterdir()) and not resume:
         raise UsageError(f"{vae_dir}: holds an unfinished VAE run without a checkpoint; continue it with "
                          f"`choreocam train dance-vae --resume` or choose a new run directory")

@@ -559,14 +559,15 @@ def train_camera_cmd(
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
-                 batch_size, resume, dry_run, seed):
+                 batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None):
     from choreocam.cli.dance import train_dance
 
     if data is None and not dry_run:
         raise typer.BadParameter("--data is required unless --dry-run", param_hint="--data")
     typer.echo(train_dance(stage, data, output, layout=layout, preset=preset, music_features=music_features,
                            devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
-                           batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed))
+                           batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed,
+                           latent_tokens=latent_tokens, latent_layout=latent_layout))
 
 
 def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: ANN202
@@ -585,9 +586,14 @@ def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: AN
         resume: Annotated[bool, typer.Option("--resume", help="Continue the stage in --output.")] = False,
         dry_run: Annotated[bool, typer.Option("--dry-run", help="Print parameters and FLOPs per window.")] = False,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the initialisation, data order and noise.")] = 0,
+        latent_tokens: Annotated[int | None, typer.Option(
+            "--latent-tokens", help="Dance VAE latent tokens (default: the preset's, 1).")] = None,
+        latent_layout: Annotated[str | None, typer.Option(
+            "--latent-layout", help="global (the paper's) or local (token k encodes the k-th segment of "
+                                    "the window).")] = None,
     ) -> None:
         _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps,
-                     max_minutes, batch_size, resume, dry_run, seed)
+                     max_minutes, batch_size, resume, dry_run, seed, latent_tokens, latent_layout)
 
     command.__doc__ = doc
     return command

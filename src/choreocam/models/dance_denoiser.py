@@ -448,9 +448,9 @@ class LatentDenoiser(nn.Module):
         n_latent = c.n_latent_tokens
         if not c.latent_frames:
             return self._positions(0, n_latent + 1, c.d_model, self.positions)
-        centres = ((2 * torch.arange(n_latent) + 1) * c.latent_frames) // (2 * n_latent)
-        rows = torch.cat([n_latent + 1 + centres, torch.tensor([n_latent])]).to(self.positions.device)
-        return self._positions(0, int(rows.max()) + 1, c.d_model, self.positions).index_select(0, rows)
+        rows = [n_latent + 1 + (2 * k + 1) * c.latent_frames // (2 * n_latent) for k in range(n_latent)] + [n_latent]
+        table = self._positions(0, max(rows) + 1, c.d_model, self.positions)
+        return table.index_select(0, torch.tensor(rows, device=table.device))
 
     def _positions(self, start: int, n: int, dim: int, table: Tensor) -> Tensor:
         if start + n <= table.shape[0]:
@@ -598,8 +598,9 @@ class LatentDenoiser(nn.Module):
         n_latent, n_frames = self.config.n_latent_tokens, tokens.shape[1]
         if n_frames < n_latent:
             raise ConfigError(f"LatentDenoiser: latent_music needs at least {n_latent} music frames, got {n_frames}")
-        seg = torch.div(torch.arange(n_frames, device=tokens.device) * n_latent, n_frames, rounding_mode="floor")
-        count = torch.bincount(seg, minlength=n_latent).to(tokens.dtype)
+        segments = [t * n_latent // n_frames for t in range(n_frames)]
+        count = torch.tensor([segments.count(k) for k in range(n_latent)], device=tokens.device, dtype=tokens.dtype)
+        seg = torch.tensor(segments, device=tokens.device)
         pooled = tokens.new_zeros(tokens.shape[0], n_latent, tokens.shape[2]).index_add(1, seg, tokens)
         return torch.cat([head[:, :n_latent] + pooled / count[:, None], head[:, n_latent:], tokens], dim=1)
 

@@ -353,7 +353,7 @@ class DanceVAE(nn.Module):
         query's own key (a padded query then still has a key: no NaN), as one ``(B·heads, S, S)`` mask.
         """
         blocked = (q_seg[:, None] - k_seg[None, :]).abs() > reach
-        if key_pad is None or not bool(key_pad.any()):
+        if key_pad is None or key_pad.device.type == "meta" or not bool(key_pad.any()):  # (meta: FLOP counts)
             return blocked
         eye = torch.eye(blocked.shape[0], dtype=torch.bool, device=blocked.device)
         full = (blocked[None] | key_pad[:, None, :]) & ~eye[None]
