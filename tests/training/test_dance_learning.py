@@ -345,7 +345,8 @@ def test_edge_baseline_follows_its_songs_beats(edge_experiment):
           f"{ {k: round(v, 1) for k, v in b['timings'].items()} }")
     print(f"{'':20s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
     print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
-    print(f"{'EDGE generated':18s}  {b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{b['gen_own'] - b['gen_shuffled']:9.4f}")
+    margin = b["gen_own"] - b["gen_shuffled"]
+    print(f"{'EDGE generated':20s}{b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{margin:9.4f}")
     print(f"motion beats per window: GT {b['gt_motion_beats']:.1f}, generated {b['gen_motion_beats']:.1f}")
     assert b["gt_own"] > b["gt_shuffled"] + 0.05
     assert b["gen_own"] > b["gen_shuffled"] + EDGE_MARGIN
