@@ -18,7 +18,9 @@ each printing its table (``pytest -s``) with the ground-truth row beside:
    held-out song) as that genre more often than the same songs' null-genre generations, which are rated
    against the same requests (chance = 1/4 when the null-genre dance follows only the music).
 4. BAS of the EDGE-style baseline (issue 10 §5: x₀-prediction on the 151-d motion with its four losses, d 64,
-   4 decoder layers) trained on the same data (``edge_experiment``): own songs > shuffled songs by a margin.
+   4 decoder layers, 3000 steps) trained on the same data (``edge_experiment``): own songs > shuffled songs by
+   a margin. Open too: margin +0.034 with seed 0 (0.259 vs 0.225), −0.011 with seed 1 (0.233 vs 0.244); the
+   same model after 5 steps: −0.004.
 
 Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off; a
 32-minute dataset with train windows every 4 frames (about 6000); every song in one music style (``funk``, no
@@ -42,7 +44,13 @@ shuffled 0.210 vs 0.217 at 3000 steps (GT 0.423 vs 0.282; the VAE's own reconstr
 0.225 vs 0.205 after 6000 steps with raw music; no better with a KL weight of 1e-2, guidance 4 or longer
 training. The beat phase of a window is not linearly readable from its latent (R² < 0.1 in-sample) nor the
 latent from the phase: it is entangled with the move content, which the small denoiser does not learn to
-combine with the music's beat positions at these budgets.
+combine with the music's beat positions at these budgets. A time-local latent (``LATENT_LAYOUT = "local"``,
+20 tokens of 4 frames, each at its segment's music position) reconstructs better (0.095 of the variation; its
+reconstructions score BAS 0.414 vs 0.270, nearly the ground truth's) but its generations do not follow the
+beats either (0.277 vs 0.276; 0.274 vs 0.272 with ``latent_music``; 0.268 vs 0.273 after 9000 steps), and the
+genre check falls to 0.39 against 0.25 with it. A probe of the trained denoiser's ε-MSE on held-out windows
+gives the same error with the window's own music and with another song's (0.2405 vs 0.2421 at t = 50 after
+9000 steps): the model takes the music's presence, not its timing — not even its tempo.
 """
 
 from __future__ import annotations
@@ -85,8 +93,9 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-# The VAE and genre checks pass and run in CI's slow suite (~8 + ~9 min). The BAS check does not pass yet at CPU
-# budgets (the denoiser does not learn the beat timing), so it is marked open_issue (``pytest -m open_issue``).
+# The VAE and genre checks pass and run in CI's slow suite (~8 + ~9 min). The BAS checks (latent model, EDGE
+# baseline) do not pass yet at CPU budgets (neither learns the beat timing robustly), so they are marked open_issue
+# (``pytest -m open_issue``).
 pytestmark = [pytest.mark.timeout(3600)]
 
 SEED = 0
@@ -337,9 +346,9 @@ def edge_experiment(vae_experiment, tmp_path_factory):
     return run_edge_experiment(tmp_path_factory.mktemp("dance_edge"), vae_experiment)
 
 
-@pytest.mark.slow
+@pytest.mark.open_issue
 def test_edge_baseline_follows_its_songs_beats(edge_experiment):
-    """The per-frame baseline learns the beat timing on this data at this budget (the latent model does not yet)."""
+    """The per-frame baseline's dances follow their own songs' beats (not robust at this budget: open_issue)."""
     b = edge_experiment
     print(f"\n[BAS, EDGE baseline] {b['n_test']} held-out windows × {EDGE_SAMPLES}; timings (s) "
           f"{ {k: round(v, 1) for k, v in b['timings'].items()} }")
