@@ -165,6 +165,33 @@ def _bas(joints: np.ndarray, beat_sets: list[np.ndarray]) -> float:
     return float(np.mean([beat_align_score(j, b, fps=FPS) for j, b in zip(joints, beat_sets, strict=True)]))
 
 
+def _bas_rows(root: Path, test: AistppWindowDataset, tb: object, j_gt: np.ndarray, j_gen: np.ndarray,
+              seed: int) -> dict:
+    """BAS of the ground truth and of ``j_gen`` (k generations per window, window-minor) against each window's
+    own song and a shuffled one (a window of a different song, drawn once per window), with beat counts."""
+    song_beats = _song_beats(root, list(test.names))
+    mids = [parse_aistpp_name(test.names[s]).music_id for s in tb.sequence.numpy()]
+    own = [_window_beats(song_beats[m], int(st)) for m, st in zip(mids, tb.start.numpy(), strict=True)]
+    rng = np.random.default_rng(seed)
+    n = len(own)
+    shuffled = [own[int(rng.choice([k for k in range(n) if mids[k] != mids[i]]))] for i in range(n)]
+    reps = len(j_gen) // n
+    return {"gt_own": _bas(j_gt, own), "gt_shuffled": _bas(j_gt, shuffled),
+            "gen_own": _bas(j_gen, own * reps), "gen_shuffled": _bas(j_gen, shuffled * reps),
+            "music_beats": float(np.mean([len(b) for b in own])),
+            "gt_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gt])),
+            "gen_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gen]))}
+
+
+def _print_bas(title: str, b: dict) -> None:
+    print(f"\n[{title}] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
+    for name, key in (("GT dances", "gt"), ("generated", "gen")):
+        own, shuffled = b[f"{key}_own"], b[f"{key}_shuffled"]
+        print(f"{name:{len(title) + 17}s}{own:10.4f}{shuffled:10.4f}{own - shuffled:9.4f}")
+    print(f"beats per window: music {b['music_beats']:.1f}, GT motion {b['gt_motion_beats']:.1f}, generated motion "
+          f"{b['gen_motion_beats']:.1f}")
+
+
 def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     """Build the data and train the VAE; score its held-out reconstruction."""
     t_start = time.perf_counter()
@@ -244,21 +271,7 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     timings["generate"] = time.perf_counter() - t0
 
     # BAS against own / shuffled songs (a derangement across different songs)
-    song_beats = _song_beats(root, list(test.names))
-    seq = tb.sequence.numpy()
-    starts = tb.start.numpy()
-    mids = [parse_aistpp_name(test.names[s]).music_id for s in seq]
-    own_beats = [_window_beats(song_beats[m], int(st)) for m, st in zip(mids, starts, strict=True)]
-    rng = np.random.default_rng(seed)
-    shuffled = []
-    for i in range(n):
-        others = [k for k in range(n) if mids[k] != mids[i]]
-        shuffled.append(own_beats[int(rng.choice(others))])
-    bas = {"gt_own": _bas(j_gt, own_beats), "gt_shuffled": _bas(j_gt, shuffled),
-           "gen_own": _bas(j_all, own_beats * (g + 1)), "gen_shuffled": _bas(j_all, shuffled * (g + 1)),
-           "music_beats": float(np.mean([len(b) for b in own_beats])),
-           "gt_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gt])),
-           "gen_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_all]))}
+    bas = _bas_rows(root, test, tb, j_gt, j_all, seed)
 
     # genre classifier on the ground-truth train windows
     trb = DanceWindowBatches(train).get_batch(np.arange(len(train)))
@@ -306,17 +319,8 @@ def run_edge_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
         return np.asarray(decode_edge151(np.asarray(vectors, dtype=np.float64)).joints())
 
     j_gt, j_gen = joints(tb.motion), joints(gen)
-    song_beats = _song_beats(root, list(test.names))
-    mids = [parse_aistpp_name(test.names[s]).music_id for s in tb.sequence.numpy()]
-    own = [_window_beats(song_beats[m], int(st)) for m, st in zip(mids, tb.start.numpy(), strict=True)]
-    rng = np.random.default_rng(seed)
-    n = len(own)
-    shuffled = [own[int(rng.choice([k for k in range(n) if mids[k] != mids[i]]))] for i in range(n)]
-    return {"gt_own": _bas(j_gt, own), "gt_shuffled": _bas(j_gt, shuffled),
-            "gen_own": _bas(j_gen, own * EDGE_SAMPLES), "gen_shuffled": _bas(j_gen, shuffled * EDGE_SAMPLES),
-            "gt_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gt])),
-            "gen_motion_beats": float(np.mean([len(motion_beats(j, fps=FPS)) for j in j_gen])),
-            "n_test": n, "timings": {"train": train_s, "total": time.perf_counter() - t_start}}
+    return {**_bas_rows(root, test, tb, j_gt, j_gen, seed), "n_test": len(test),
+            "timings": {"train": train_s, "total": time.perf_counter() - t_start}}
 
 
 @pytest.fixture(scope="module")
@@ -350,13 +354,9 @@ def edge_experiment(vae_experiment, tmp_path_factory):
 def test_edge_baseline_follows_its_songs_beats(edge_experiment):
     """The per-frame baseline's dances follow their own songs' beats (not robust at this budget: open_issue)."""
     b = edge_experiment
-    print(f"\n[BAS, EDGE baseline] {b['n_test']} held-out windows × {EDGE_SAMPLES}; timings (s) "
+    print(f"\n{b['n_test']} held-out windows × {EDGE_SAMPLES}; timings (s) "
           f"{ {k: round(v, 1) for k, v in b['timings'].items()} }")
-    print(f"{'':20s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
-    print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
-    margin = b["gen_own"] - b["gen_shuffled"]
-    print(f"{'EDGE generated':20s}{b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{margin:9.4f}")
-    print(f"motion beats per window: GT {b['gt_motion_beats']:.1f}, generated {b['gen_motion_beats']:.1f}")
+    _print_bas("BAS, EDGE baseline", b)
     assert b["gt_own"] > b["gt_shuffled"] + 0.05
     assert b["gen_own"] > b["gen_shuffled"] + EDGE_MARGIN
 
@@ -364,11 +364,7 @@ def test_edge_baseline_follows_its_songs_beats(edge_experiment):
 @pytest.mark.open_issue
 def test_generated_dances_follow_their_songs_beats(experiment):
     b = experiment["bas"]
-    print(f"\n[BAS] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
-    print(f"{'GT dances':20s}{b['gt_own']:10.4f}{b['gt_shuffled']:10.4f}{b['gt_own'] - b['gt_shuffled']:9.4f}")
-    print(f"{'generated':20s}{b['gen_own']:10.4f}{b['gen_shuffled']:10.4f}{b['gen_own'] - b['gen_shuffled']:9.4f}")
-    print(f"beats per window: music {b['music_beats']:.1f}, GT motion {b['gt_motion_beats']:.1f}, generated motion "
-          f"{b['gen_motion_beats']:.1f}")
+    _print_bas("BAS", b)
     assert b["gt_own"] > b["gt_shuffled"]  # the data itself is beat-aligned (else the check means nothing)
     assert b["gen_own"] > b["gen_shuffled"]
 
