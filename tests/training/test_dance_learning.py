@@ -184,10 +184,11 @@ def _bas_rows(root: Path, test: AistppWindowDataset, tb: object, j_gt: np.ndarra
 
 
 def _print_bas(title: str, b: dict) -> None:
-    print(f"\n[{title}] {'':14s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
+    width = len(title) + 4
+    print(f"\n{'[' + title + ']':{width}s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
     for name, key in (("GT dances", "gt"), ("generated", "gen")):
         own, shuffled = b[f"{key}_own"], b[f"{key}_shuffled"]
-        print(f"{name:{len(title) + 17}s}{own:10.4f}{shuffled:10.4f}{own - shuffled:9.4f}")
+        print(f"{name:{width}s}{own:10.4f}{shuffled:10.4f}{own - shuffled:9.4f}")
     print(f"beats per window: music {b['music_beats']:.1f}, GT motion {b['gt_motion_beats']:.1f}, generated motion "
           f"{b['gen_motion_beats']:.1f}")
 
