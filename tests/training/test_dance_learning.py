@@ -184,7 +184,7 @@ def _bas_rows(root: Path, test: AistppWindowDataset, tb: object, j_gt: np.ndarra
 
 
 def _print_bas(title: str, b: dict) -> None:
-    width = len(title) + 4
+    width = max(len(title) + 3, 12)
     print(f"\n{'[' + title + ']':{width}s}{'own song':>10s}{'shuffled':>10s}{'margin':>9s}")
     for name, key in (("GT dances", "gt"), ("generated", "gen")):
         own, shuffled = b[f"{key}_own"], b[f"{key}_shuffled"]
