@@ -253,3 +253,14 @@ def test_bad_inputs_raise_typed_errors():
         generate_dance(m, MinMaxNormalizer(np.zeros(10), np.ones(10)), _music(40), fps=30)
     with pytest.warns(UserWarning, match="no genre condition"):
         generate_dance(m, None, _music(20), fps=30, genre="pop", options=DanceGenerationOptions(steps=1))
+
+
+def test_latent_generation_follows_the_denoisers_prediction():
+    """The same weights read as ε or as v give different dances: the sampler follows ``config.prediction``."""
+    eps = _latent()
+    v = DanceLatentModel(eps.vae, LatentDenoiser(latent_denoiser_preset("tiny", music_dim=35, prediction="v")))
+    v.denoiser.load_state_dict(eps.denoiser.state_dict())
+    opts = DanceGenerationOptions(window=16, seed=3, **FAST)
+    a = generate_dance(eps, None, _music(16), fps=20, options=opts)
+    b = generate_dance(v, None, _music(16), fps=20, options=opts)
+    assert np.isfinite(b.trans).all() and not np.allclose(a.trans, b.trans)

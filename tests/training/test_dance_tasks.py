@@ -22,7 +22,7 @@ from choreocam.data.normalize import MinMaxNormalizer, ZScoreNormalizer
 from choreocam.data.representations import EDGE_151, encode_enchantdance219
 from choreocam.data.windows import WindowSpec
 from choreocam.diffusion import KnownSamples
-from choreocam.models.dance_denoiser import latent_denoiser_preset
+from choreocam.models.dance_denoiser import LatentDenoiser, latent_denoiser_preset
 from choreocam.models.dance_vae import DanceVAE, dance_vae_preset
 from choreocam.models.edge_denoiser import EdgeDenoiser, edge_denoiser_preset
 from choreocam.training.config import TrainConfig
@@ -306,3 +306,45 @@ def test_cached_latents_give_the_same_loss_and_validate(cs3d):
         LatentWindowBatches(cs3d, vae, chunk=0)
     with pytest.raises(ConfigError, match="is empty"):
         LatentWindowBatches([], vae)
+
+
+@pytest.mark.parametrize("prediction", ["eps", "v", "x0"])
+def test_latent_loss_is_zero_for_the_true_target_of_each_prediction(prediction, monkeypatch):
+    """A denoiser that outputs the exact ε, v = √ᾱ·ε − √(1−ᾱ)·z₀ or z₀ of its input gets loss 0; zeros do not."""
+    torch.manual_seed(6)
+    vae = DanceVAE(dance_vae_preset("tiny"))
+    cfg = LatentTaskConfig(denoiser=latent_denoiser_preset("tiny", prediction=prediction), latent_target="mean")
+    task = LatentDiffusionTask(cfg, vae)
+    mu = torch.randn(4, 1, 32)
+    batch = {"latent_mean": mu, "latent_logvar": torch.full_like(mu, -30.0), "music": torch.randn(4, 10, 16),
+             "genre": torch.tensor([0, 1, 2, 3])}
+    alphas = task.schedule.alphas_cumprod
+
+    def oracle(z_t, t, *args):  # noqa: ANN001, ANN202
+        a = alphas[t].to(z_t.dtype).view(-1, 1, 1)
+        eps = (z_t - a.sqrt() * mu) / (1 - a).sqrt()
+        return {"eps": eps, "v": a.sqrt() * eps - (1 - a).sqrt() * mu, "x0": mu}[prediction]
+
+    monkeypatch.setattr(task.model.denoiser, "forward", oracle)
+    out = task(batch)
+    assert set(out.terms) == {f"{prediction}_mse"} and float(out.total) < 1e-8
+    monkeypatch.setattr(task.model.denoiser, "forward", lambda z_t, *a: torch.zeros_like(z_t))
+    assert float(task(batch).total) > 0.1
+
+
+def test_latent_sampler_follows_the_prediction():
+    torch.manual_seed(7)
+    native = latent_dance_sampler(10, backend="native", prediction="v")
+    assert native.prediction == "v"
+    assert latent_dance_sampler(10, prediction="v").scheduler.config.prediction_type == "v_prediction"
+    with pytest.raises(ConfigError, match="prediction must be one of"):
+        latent_dance_sampler(10, prediction="score")
+    with pytest.raises(ConfigError, match="prediction must be 'eps', 'v' or 'x0'"):
+        latent_denoiser_preset("tiny", prediction="epsilon")
+    # a v-model samples with v on both backends alike
+    vae = DanceVAE(dance_vae_preset("tiny")).eval()
+    model = DanceLatentModel(vae, LatentDenoiser(latent_denoiser_preset("tiny", prediction="v")).eval())
+    music = torch.randn(2, 10, 16)
+    a = sample_latent_dance(model, music, steps=4, generator=torch.Generator().manual_seed(1))
+    b = sample_latent_dance(model, music, steps=4, generator=torch.Generator().manual_seed(1), backend="native")
+    torch.testing.assert_close(a.latents, b.latents, atol=1e-4, rtol=1e-4)

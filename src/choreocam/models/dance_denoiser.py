@@ -130,6 +130,10 @@ class LatentDenoiserConfig:
     T-frame windows (``DanceVAEConfig.latent_layout="local"``; our option): latent token k takes the position of
     the music frame at the centre of its segment, ``L + 1 + ⌊(k + ½)·T/L⌋``, so that each latent token and the
     music it must follow share one time code."""
+    prediction: str = "eps"
+    """What the network outputs: ``"eps"`` (the paper's ε), ``"v"`` (v = √ᾱ·ε − √(1−ᾱ)·z₀) or ``"x0"`` (our
+    options). The ε loss weights the clean latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), so the noisiest
+    steps, where a sample's layout in time is decided, teach it almost nothing; v and x₀ weight them fully."""
     latent_music: bool = False
     """With ``latent_frames`` (our option): each latent token also gets the mean of the music tokens of its own
     segment (frames t with ``⌊t·L/T⌋ = k``) added to its input, a direct frame-aligned path from the music to the
@@ -151,6 +155,8 @@ class LatentDenoiserConfig:
                 self.latent_frames == 0 or self.latent_frames >= self.n_latent_tokens):
             raise ConfigError(f"LatentDenoiserConfig.latent_frames must be 0 or an integer >= n_latent_tokens "
                               f"({self.n_latent_tokens}), got {self.latent_frames!r}")
+        if self.prediction not in ("eps", "v", "x0"):
+            raise ConfigError(f"LatentDenoiserConfig.prediction must be 'eps', 'v' or 'x0', got {self.prediction!r}")
         if self.latent_music is True and not self.latent_frames:
             raise ConfigError("LatentDenoiserConfig: latent_music needs a time-local latent (latent_frames > 0)")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:

@@ -506,7 +506,7 @@ class _LatentFamily:
         ramp = _ramp(o, None)
         guidance = None if w == 1.0 and ramp is None else ClassifierFreeGuidance(tuple(conditions), scale=w,
                                                                                   ramp=ramp)
-        sampler = _latent_sampler(o.steps, 0.0 if o.eta is None else o.eta)
+        sampler = _latent_sampler(o.steps, 0.0 if o.eta is None else o.eta, den.config.prediction)
         gather = _Gather(job.starts, win) if o.inpaint and b > 1 else None
         n_proj, first_proj = o.inpaint_until * o.steps, math.floor(o.inpaint_from * o.steps)
         edit_rows = None if job.mask is None else job.mask.flatten(1).any(dim=1)
@@ -549,13 +549,14 @@ def _is_latent(model: Any) -> bool:
                                                                             LatentDenoiser)
 
 
-def _latent_sampler(steps: int, eta: float) -> DDIMSampler:
-    """EnchantDance's DDIM (spec §5.3): scaled-linear betas 0.00085 → 0.012 over 1000 steps, ε-prediction, no
-    clipping, "leading" spacing with offset 1, the last step onto ᾱ₀ — ``latent_dance_sampler(backend="native")``
-    of :mod:`choreocam.training.dance_tasks` (pipelines sit below training), with η."""
+def _latent_sampler(steps: int, eta: float, prediction: str = "eps") -> DDIMSampler:
+    """EnchantDance's DDIM (spec §5.3): scaled-linear betas 0.00085 → 0.012 over 1000 steps, ε-prediction (or the
+    denoiser's ``prediction``), no clipping, "leading" spacing with offset 1, the last step onto ᾱ₀ —
+    ``latent_dance_sampler(backend="native")`` of :mod:`choreocam.training.dance_tasks` (pipelines sit below
+    training), with η."""
     schedule = NoiseSchedule.scaled_linear(1000, beta_start=0.00085, beta_end=0.012)
-    sampler = DDIMSampler(schedule, eta=eta, prediction="eps", clip_sample=None, spacing="leading", steps_offset=1,
-                          set_alpha_to_one=False)
+    sampler = DDIMSampler(schedule, eta=eta, prediction=prediction, clip_sample=None, spacing="leading",
+                          steps_offset=1, set_alpha_to_one=False)
     sampler.set_timesteps(steps)
     return sampler
 

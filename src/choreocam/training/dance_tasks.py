@@ -62,6 +62,7 @@ from choreocam.diffusion import (
     sample,
 )
 from choreocam.diffusion.guidance import InpaintConstraint
+from choreocam.diffusion.parameterization import DIFFUSERS_PREDICTION, check_prediction
 from choreocam.geometry.smpl import SMPL_FOOT_JOINTS, SMPL_N_JOINTS, smpl_forward_kinematics
 from choreocam.models.dance_denoiser import LatentDenoiser, LatentDenoiserAdapter, LatentDenoiserConfig
 from choreocam.models.dance_vae import DanceVAE, DanceVAEConfig, frame_mask
@@ -613,10 +614,18 @@ class LatentDiffusionTask(nn.Module):
         if c.null_drop > 0:
             some = condition_keep_masks(b, {"any": c.null_drop}, generator=None, device=dev)["any"]
             keep = {k: v & some for k, v in keep.items()}
-        eps_hat = den(z_t, t.to(dev), music, self._genres(genre, b, dev), keep["music"], keep.get("genre"))
-        mse = F.mse_loss(eps_hat, noise)
+        out = den(z_t, t.to(dev), music, self._genres(genre, b, dev), keep["music"], keep.get("genre"))
+        pred = den.config.prediction
+        if pred == "eps":
+            target = noise
+        elif pred == "x0":
+            target = z0
+        else:  # v = √ᾱ·ε − √(1−ᾱ)·z₀
+            a = self.schedule.alphas_cumprod[t].to(device=dev, dtype=z0.dtype).view(-1, 1, 1)
+            target = a.sqrt() * noise - (1 - a).sqrt() * z0
+        mse = F.mse_loss(out, target)
         metrics = {"t_mean": t.float().mean().to(dev) / c.num_train_timesteps, "latent_std": z0.std().detach()}
-        return LossOutput(total=mse, terms={"eps_mse": mse}, metrics=metrics)
+        return LossOutput(total=mse, terms={f"{pred}_mse": mse}, metrics=metrics)
 
     def checkpoint_spec(self) -> CheckpointSpec:
         """Kind ``dance_latent``: the VAE and denoiser configs (the weights of both are in the model state)."""
@@ -906,7 +915,7 @@ class LatentDanceSample:
 
 def latent_dance_sampler(steps: int = 50, *, backend: Literal["diffusers", "native"] = "diffusers",
                          num_train_timesteps: int = 1000, beta_start: float = 0.00085,
-                         beta_end: float = 0.012) -> DiffusersSampler | DDIMSampler:
+                         beta_end: float = 0.012, prediction: str = "eps") -> DiffusersSampler | DDIMSampler:
     """EnchantDance's inference sampler with its timesteps set (spec §5.3): DDIM, η = 0, ε-prediction, no clipping,
     "leading" spacing with ``steps_offset = 1`` (981, 961, …, 1 for 50 steps), last step onto ᾱ₀.
 
@@ -914,21 +923,23 @@ def latent_dance_sampler(steps: int = 50, *, backend: Literal["diffusers", "nati
         steps: DDIM steps.
         backend: ``"diffusers"`` (its ``DDIMScheduler`` with ``beta_schedule="scaled_linear"``) or ``"native"``
             (:class:`~choreocam.diffusion.DDIMSampler`, the same arithmetic in float64).
+        prediction: what the denoiser outputs (``LatentDenoiserConfig.prediction``: ``"eps"``, ``"v"``, ``"x0"``).
 
     Raises:
-        ConfigError: bad step count or backend. MissingDependencyError-like ImportError: no diffusers.
+        ConfigError: bad step count, backend or prediction. MissingDependencyError-like ImportError: no diffusers.
     """
     if backend == "diffusers":
         from diffusers import DDIMScheduler
 
         sched = DDIMScheduler(num_train_timesteps=num_train_timesteps, beta_start=beta_start, beta_end=beta_end,
                               beta_schedule="scaled_linear", clip_sample=False, set_alpha_to_one=False,
-                              steps_offset=1, prediction_type="epsilon", timestep_spacing="leading")
+                              steps_offset=1, prediction_type=DIFFUSERS_PREDICTION[check_prediction(
+                                  prediction, "latent_dance_sampler")], timestep_spacing="leading")
         sampler: DiffusersSampler | DDIMSampler = DiffusersSampler(sched, eta=0.0)
     elif backend == "native":
         schedule = NoiseSchedule.scaled_linear(num_train_timesteps, beta_start=beta_start, beta_end=beta_end)
-        sampler = DDIMSampler(schedule, eta=0.0, prediction="eps", clip_sample=None, spacing="leading",
-                              steps_offset=1, set_alpha_to_one=False)
+        sampler = DDIMSampler(schedule, eta=0.0, prediction=check_prediction(prediction, "latent_dance_sampler"),
+                              clip_sample=None, spacing="leading", steps_offset=1, set_alpha_to_one=False)
     else:
         raise ConfigError(f"latent_dance_sampler: backend must be 'diffusers' or 'native', got {backend!r}")
     sampler.set_timesteps(steps)
@@ -989,7 +1000,7 @@ def sample_latent_dance(
     if genre is not None:
         conditions["genre"] = den._check_genre(genre, b)  # type: ignore[assignment]
     cfg = None if w == 1.0 else ClassifierFreeGuidance(conditions=tuple(conditions), scale=w)
-    sampler = latent_dance_sampler(steps, backend=backend)
+    sampler = latent_dance_sampler(steps, backend=backend, prediction=model.denoiser.config.prediction)
     was_training = model.training
     model.eval()
     try:
