@@ -50,7 +50,10 @@ reconstructions score BAS 0.414 vs 0.270, nearly the ground truth's) but its gen
 beats either (0.277 vs 0.276; 0.274 vs 0.272 with ``latent_music``; 0.268 vs 0.273 after 9000 steps), and the
 genre check falls to 0.39 against 0.25 with it. A probe of the trained denoiser's ε-MSE on held-out windows
 gives the same error with the window's own music and with another song's (0.2405 vs 0.2421 at t = 50 after
-9000 steps): the model takes the music's presence, not its timing — not even its tempo.
+9000 steps): the model takes the music's presence, not its timing — not even its tempo. The same network
+regressing μ from the music directly (no diffusion, 3000 steps) does produce beat-aligned dances (0.274 vs 0.238):
+the ε loss, which weights the clean latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), is the bottleneck.
+``prediction="v"`` at 3000 steps: 0.221 vs 0.230 (global latent), 0.263 vs 0.264 (local, genre 0.71).
 """
 
 from __future__ import annotations
