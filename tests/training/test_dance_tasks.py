@@ -282,9 +282,10 @@ def test_cached_latents_give_the_same_loss_and_validate(cs3d):
     plain = DanceWindowBatches(cs3d)
     idx = [3, 0, 4]
     b = cached.get_batch(idx)
-    assert set(b) == {"latent_mean", "latent_logvar", "music", "genre"}
+    assert set(b) == {"latent_mean", "latent_logvar", "motion", "music", "genre"}
     ref = plain.get_batch(idx)
     torch.testing.assert_close(b["music"], ref["music"])
+    torch.testing.assert_close(b["motion"], ref["motion"])
     with torch.no_grad():
         mu, logvar = vae.eval().encode(norm.transform(ref["motion"]))
     torch.testing.assert_close(b["latent_mean"], mu, atol=1e-5, rtol=1e-5)
@@ -330,6 +331,62 @@ def test_latent_loss_is_zero_for_the_true_target_of_each_prediction(prediction, 
     assert set(out.terms) == {f"{prediction}_mse"} and float(out.total) < 1e-8
     monkeypatch.setattr(task.model.denoiser, "forward", lambda z_t, *a: torch.zeros_like(z_t))
     assert float(task(batch).total) > 0.1
+
+
+@pytest.mark.parametrize("prediction", ["eps", "v", "x0"])
+def test_latent_decoded_losses_known_answer(prediction, monkeypatch):
+    """With the exact target of each prediction, ẑ₀ = μ, so the decoded terms are the frozen VAE's own
+    reconstruction and velocity errors of the window; gradients reach the denoiser only."""
+    torch.manual_seed(8)
+    vae = DanceVAE(dance_vae_preset("tiny")).eval()
+    cfg = LatentTaskConfig(denoiser=latent_denoiser_preset("tiny", prediction=prediction), latent_target="mean",
+                           decoded_weight=0.5, decoded_velocity_weight=2.0)
+    task = LatentDiffusionTask(cfg, vae)
+    x = torch.randn(3, 12, 219)
+    with torch.no_grad():
+        mu, logvar = vae.encode(x)
+        x_hat = vae.decode(mu, 12)
+    rec = float(((x_hat - x) ** 2).mean())
+    vel = float((((x_hat[:, 1:] - x_hat[:, :-1]) - (x[:, 1:] - x[:, :-1])) ** 2).mean())
+    batch = {"latent_mean": mu, "latent_logvar": logvar, "motion": x, "music": torch.randn(3, 12, 16),
+             "genre": torch.tensor([0, 1, 2])}
+    alphas = task.schedule.alphas_cumprod
+
+    def oracle(z_t, t, *args):  # noqa: ANN001, ANN202
+        a = alphas[t].to(z_t.dtype).view(-1, 1, 1)
+        eps = (z_t - a.sqrt() * mu) / (1 - a).sqrt()
+        return {"eps": eps, "v": a.sqrt() * eps - (1 - a).sqrt() * mu, "x0": mu}[prediction]
+
+    monkeypatch.setattr(task.model.denoiser, "forward", oracle)
+    out = task(batch)
+    assert set(out.terms) == {f"{prediction}_mse", "decoded", "decoded_velocity"}
+    assert float(out.terms[f"{prediction}_mse"]) < 1e-8
+    assert float(out.terms["decoded"]) == pytest.approx(rec, rel=1e-3)
+    assert float(out.terms["decoded_velocity"]) == pytest.approx(vel, rel=1e-3)
+    assert float(out.total) == pytest.approx(0.5 * rec + 2.0 * vel, rel=1e-3)
+    monkeypatch.undo()
+    out = task(batch)  # the real denoiser: the decoded terms backpropagate into it, never into the frozen VAE
+    out.total.backward()
+    assert all(p.grad is None for p in task.model.vae.parameters())
+    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in task.model.denoiser.parameters())
+    with torch.no_grad():  # the plain motion batch (encoded in the task) decodes the same way
+        assert set(task({"motion": x, "music": batch["music"], "genre": batch["genre"]}).terms) == set(out.terms)
+
+
+def test_latent_decoded_losses_validate():
+    for name in ("decoded_weight", "decoded_velocity_weight"):
+        with pytest.raises(ConfigError, match=f"LatentTaskConfig.{name}"):
+            LatentTaskConfig(**{name: -1.0})
+    assert not LatentTaskConfig().decodes and LatentTaskConfig(decoded_velocity_weight=1.0).decodes
+    vae = DanceVAE(dance_vae_preset("tiny"))
+    task = LatentDiffusionTask(LatentTaskConfig(denoiser=latent_denoiser_preset("tiny"), decoded_weight=1.0), vae)
+    mu = torch.zeros(2, 1, 32)
+    cached = {"latent_mean": mu, "latent_logvar": mu, "music": torch.zeros(2, 8, 16)}
+    with pytest.raises(ConfigError, match=r"decoded losses\): the batch needs 'motion'"):
+        task(cached)
+    with pytest.raises(ConfigError, match="motion has 100 channels, the VAE 219"):
+        task({**cached, "motion": torch.zeros(2, 8, 100)})
+    assert LatentTaskConfig.from_dict(LatentTaskConfig(decoded_weight=0.25).to_dict()).decoded_weight == 0.25
 
 
 def test_latent_sampler_follows_the_prediction():

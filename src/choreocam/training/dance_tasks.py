@@ -236,9 +236,10 @@ class LatentWindowBatches(torch.utils.data.Dataset):
     """:class:`DanceWindowBatches` with the frozen VAE's posterior of every window computed once, for
     :class:`LatentDiffusionTask` (which then skips its per-step encoder pass, about a third of a step's cost).
 
-    Batches are dicts ``{"latent_mean", "latent_logvar", "genre", "music"}``: the posterior ``(B, L, d)`` of
-    the normalised windows and the base batches' conditions (music stays in the window dataset, so memory grows
-    by ``2·L·d`` numbers per window only). The task samples z₀ = μ + σ·ε from them each step, as it would from
+    Batches are dicts ``{"latent_mean", "latent_logvar", "motion", "genre", "music"}``: the posterior
+    ``(B, L, d)`` of the normalised windows with the base batches' raw windows and conditions (used by the
+    task's decoded losses; music and motion stay in the window dataset, so memory grows by ``2·L·d`` numbers
+    per window only). The task samples z₀ = μ + σ·ε from them each step, as it would from
     its own encoder pass. Build it with the VAE and normaliser the task holds.
 
     Args:
@@ -282,7 +283,7 @@ class LatentWindowBatches(torch.utils.data.Dataset):
     def get_batch(self, indices: Any) -> dict[str, Tensor]:
         """The windows ``indices``: their cached posteriors and their conditions."""
         idx = np.asarray(indices, dtype=np.int64).reshape(-1)
-        out = {k: v for k, v in self.base.get_batch(idx).items() if k != "motion"}
+        out = self.base.get_batch(idx)
         t = torch.from_numpy(idx)
         out["latent_mean"], out["latent_logvar"] = self.mean[t], self.logvar[t]
         return out
@@ -442,6 +443,13 @@ class LatentTaskConfig:
     """Dataset genre index → model genre index (−1: unknown), e.g. :func:`aistpp_genre_map`; None: identity."""
     latent_target: Literal["sample", "mean"] = "sample"
     """Diffusion targets: ``"sample"`` z₀ = μ + σ·ε (the release) or ``"mean"`` μ."""
+    decoded_weight: float = 0.0
+    """Weight of the MSE between the frozen decoder's frames of the predicted clean latent ẑ₀ and the window's
+    normalised frames (0: off, the paper). Goes past the paper, as EDGE's losses on the motion."""
+    decoded_velocity_weight: float = 0.0
+    """Weight of the MSE of frame differences of the same decoded frames (EDGE's L_vel through the decoder;
+    0: off). ẑ₀ comes from the prediction: direct for ``x0``, √ᾱ·z_t − √(1−ᾱ)·v̂ for ``v``, and
+    (z_t − √(1−ᾱ)·ε̂)/√ᾱ for ``eps`` (which amplifies ε̂'s error by up to 1/√ᾱ ≈ 15 at the last timestep)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.denoiser, LatentDenoiserConfig):
@@ -467,6 +475,13 @@ class LatentTaskConfig:
                                   f"got {self.genre_map!r}")
         if self.latent_target not in ("sample", "mean"):
             raise ConfigError(f"LatentTaskConfig.latent_target must be 'sample' or 'mean', got {self.latent_target!r}")
+        for name in ("decoded_weight", "decoded_velocity_weight"):
+            _check_weight(getattr(self, name), f"LatentTaskConfig.{name}")
+
+    @property
+    def decodes(self) -> bool:
+        """Whether the loss decodes the predicted latent (a decoded term has a positive weight)."""
+        return self.decoded_weight > 0 or self.decoded_velocity_weight > 0
 
     def schedule(self) -> NoiseSchedule:
         """The training noise schedule."""
@@ -595,8 +610,12 @@ class LatentDiffusionTask(nn.Module):
         ``metrics["t_mean"]`` is the mean drawn timestep / T."""
         c = self.config
         vae, den = self.model.vae, self.model.denoiser
+        x, mask = None, None
         if isinstance(batch, Mapping) and "latent_mean" in batch:
             mu, logvar, music, genre = self._cached_posterior(batch)
+            if c.decodes:
+                raw, _, _, mask = _batch_fields(batch, "LatentDiffusionTask (decoded losses)", need_music=False)
+                x = raw if self.normalizer is None else self.normalizer.transform(raw)
         else:
             raw, music, genre, mask = _batch_fields(batch, "LatentDiffusionTask", need_music=True)
             assert music is not None  # noqa: S101 - checked by _batch_fields
@@ -616,16 +635,39 @@ class LatentDiffusionTask(nn.Module):
             keep = {k: v & some for k, v in keep.items()}
         out = den(z_t, t.to(dev), music, self._genres(genre, b, dev), keep["music"], keep.get("genre"))
         pred = den.config.prediction
+        a = self.schedule.alphas_cumprod[t].to(device=dev, dtype=z0.dtype).view(-1, 1, 1)
         if pred == "eps":
             target = noise
         elif pred == "x0":
             target = z0
         else:  # v = √ᾱ·ε − √(1−ᾱ)·z₀
-            a = self.schedule.alphas_cumprod[t].to(device=dev, dtype=z0.dtype).view(-1, 1, 1)
             target = a.sqrt() * noise - (1 - a).sqrt() * z0
         mse = F.mse_loss(out, target)
+        terms = {f"{pred}_mse": mse}
+        total = mse
+        if c.decodes:
+            assert x is not None  # noqa: S101 - set above whenever c.decodes
+            if x.shape[-1] != vae.config.input_dim:
+                raise ConfigError(f"LatentDiffusionTask: motion has {x.shape[-1]} channels, the VAE "
+                                  f"{vae.config.input_dim}")
+            if pred == "x0":
+                z0_hat = out
+            elif pred == "v":
+                z0_hat = a.sqrt() * z_t - (1 - a).sqrt() * out
+            else:
+                z0_hat = (z_t - (1 - a).sqrt() * out) / a.sqrt()
+            valid = frame_mask(x.shape[0], x.shape[1], mask=mask, device=dev)
+            x_hat = vae.decode(z0_hat, x.shape[1], mask=valid)
+            if c.decoded_weight > 0:
+                terms["decoded"] = _masked_mean((x_hat - x) ** 2, valid)
+                total = total + c.decoded_weight * terms["decoded"]
+            if c.decoded_velocity_weight > 0:
+                pair = valid[:, 1:] & valid[:, :-1]
+                terms["decoded_velocity"] = _masked_mean(((x_hat[:, 1:] - x_hat[:, :-1]) - (x[:, 1:] - x[:, :-1]))
+                                                         ** 2, pair)
+                total = total + c.decoded_velocity_weight * terms["decoded_velocity"]
         metrics = {"t_mean": t.float().mean().to(dev) / c.num_train_timesteps, "latent_std": z0.std().detach()}
-        return LossOutput(total=mse, terms={f"{pred}_mse": mse}, metrics=metrics)
+        return LossOutput(total=total, terms=terms, metrics=metrics)
 
     def checkpoint_spec(self) -> CheckpointSpec:
         """Kind ``dance_latent``: the VAE and denoiser configs (the weights of both are in the model state)."""
