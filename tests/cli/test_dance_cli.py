@@ -83,13 +83,17 @@ def test_two_stages_then_generate_each_format(tmp_path, data, song):
     assert "latent diffusion: trained 1 steps (now at step 3)" in text and "Dance VAE" not in text
 
 
-def test_a_local_latent_from_the_command_line(tmp_path, data):
+def test_a_local_latent_and_prediction_from_the_command_line(tmp_path, data, song):
     run = tmp_path / "run"
-    text = train_dance("dance", data, run, preset="tiny", latent_tokens=8, latent_layout="local", **KW)
+    text = train_dance("dance", data, run, preset="tiny", latent_tokens=8, latent_layout="local", prediction="x0",
+                       **KW)
     assert "latent diffusion: trained 2 steps" in text
     loaded = load_dance_model(run)
     vae, den = loaded.model.vae.config, loaded.model.denoiser.config
     assert (vae.n_latent_tokens, vae.latent_layout) == (8, "local") and den.n_latent_tokens == 8
+    assert den.prediction == "x0"
+    with pytest.warns(UserWarning, match="unconditional"):
+        assert "2.0 s of dance" in dance_generate(song, run, tmp_path / "d.npz", seconds=2.0, steps=2, seed=0)
     assert den.latent_frames == loaded.window == 200  # each latent token at its segment's music position
     text = train_dance("dance", None, Path("unused"), preset="tiny", latent_tokens=8, latent_layout="local",
                        **{**KW, "dry_run": True})  # FLOPs on the meta device, with the local masks
@@ -102,6 +106,15 @@ def test_a_local_latent_from_the_command_line(tmp_path, data):
         train_dance("dance-vae", data, tmp_path / "r2", preset="tiny", latent_tokens=0, **KW)
     with pytest.raises(UsageError, match="EDGE has no latent"):
         train_dance("dance", data, tmp_path / "r2", preset="edge-tiny", latent_layout="local", **KW)
+    with pytest.raises(UsageError, match="--prediction must be eps, v or x0"):
+        train_dance("dance", data, tmp_path / "r2", preset="tiny", prediction="score", **KW)
+    with pytest.raises(UsageError, match="EDGE always predicts x0"):
+        train_dance("dance", data, tmp_path / "r2", preset="edge-tiny", prediction="v", **KW)
+    with pytest.raises(UsageError, match="applies to the diffusion stage"):
+        train_dance("dance-vae", data, tmp_path / "r2", preset="tiny", prediction="v", **KW)
+    from choreocam.cli.main import main
+
+    assert main(["train", "dance", "--dry-run", "--preset", "tiny", "--prediction", "v", "-o", str(tmp_path / "r3")]) == 0
 
 
 @pytest.mark.slow

@@ -350,7 +350,8 @@ def _summary(name: str, result: Any) -> str:
 def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset: str, music_features: str = "fact35",
                 devices: int = 1, precision: str = "32", max_steps: int | None = None,
                 max_minutes: float | None = None, batch_size: int = 64, resume: bool = False, dry_run: bool = False,
-                seed: int = 0, latent_tokens: int | None = None, latent_layout: str | None = None) -> str:
+                seed: int = 0, latent_tokens: int | None = None, latent_layout: str | None = None,
+                prediction: str | None = None) -> str:
     """``choreocam train dance-vae`` (``stage="dance-vae"``) and ``train dance`` (``stage="dance"``).
 
     Args:
@@ -365,6 +366,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         latent_tokens, latent_layout: the VAE's ``n_latent_tokens`` and ``latent_layout`` (``global`` / ``local``)
             instead of the preset's (the VAE stage only; the diffusion stage follows the trained VAE, and with a
             local latent puts each latent token at its segment's music position).
+        prediction: the latent denoiser's ``prediction`` (``eps``, the paper's; ``v``; ``x0``) instead of the
+            preset's (the diffusion stage only; EDGE predicts x₀).
 
     Raises:
         UsageError: bad options, a dataset of another layout, no step or time limit, a non-empty stage folder
@@ -388,6 +391,13 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         vae_overrides["latent_layout"] = latent_layout
     if vae_overrides and edge:
         raise UsageError("--latent-tokens / --latent-layout are Dance VAE options; EDGE has no latent")
+    if prediction is not None:
+        if prediction not in ("eps", "v", "x0"):
+            raise UsageError(f"--prediction must be eps, v or x0, got {prediction!r}")
+        if edge:
+            raise UsageError("--prediction is a latent denoiser option; EDGE always predicts x0")
+        if stage == "dance-vae":
+            raise UsageError("--prediction applies to the diffusion stage: `choreocam train dance`")
     if stage == "dance-vae" and edge:
         raise UsageError("EDGE has no VAE stage; train it with `choreocam train dance --preset edge`")
     if precision not in PRECISIONS:
@@ -399,6 +409,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
     data = None if data is None else Path(data)
     lay = _detect_layout(data, layout)
     vae_cfg, den_cfg, edge_cfg = _configs(preset, music_features, vae_overrides)
+    if prediction is not None and den_cfg is not None:
+        den_cfg = dataclasses.replace(den_cfg, prediction=prediction)
     if dry_run:
         return _dry_run(stage, preset, music_features, _geometry(lay, edge)[1], vae_cfg, den_cfg, edge_cfg)
     if data is None:

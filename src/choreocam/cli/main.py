@@ -559,7 +559,7 @@ def train_camera_cmd(
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
-                 batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None):
+                 batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None, prediction=None):
     from choreocam.cli.dance import train_dance
 
     if data is None and not dry_run:
@@ -567,7 +567,7 @@ def _train_dance(stage, output, data, layout, preset, music_features, devices, p
     typer.echo(train_dance(stage, data, output, layout=layout, preset=preset, music_features=music_features,
                            devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
                            batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed,
-                           latent_tokens=latent_tokens, latent_layout=latent_layout))
+                           latent_tokens=latent_tokens, latent_layout=latent_layout, prediction=prediction))
 
 
 def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: ANN202
@@ -591,9 +591,12 @@ def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: AN
         latent_layout: Annotated[str | None, typer.Option(
             "--latent-layout", help="global (the paper's) or local (token k encodes the k-th segment of "
                                     "the window).")] = None,
+        prediction: Annotated[str | None, typer.Option(
+            "--prediction", help="What the latent denoiser predicts: eps (the paper's, default), v or x0 (the "
+                                 "diffusion stage only).")] = None,
     ) -> None:
         _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps,
-                     max_minutes, batch_size, resume, dry_run, seed, latent_tokens, latent_layout)
+                     max_minutes, batch_size, resume, dry_run, seed, latent_tokens, latent_layout, prediction)
 
     command.__doc__ = doc
     return command
