@@ -114,7 +114,8 @@ def test_a_local_latent_and_prediction_from_the_command_line(tmp_path, data, son
         train_dance("dance-vae", data, tmp_path / "r2", preset="tiny", prediction="v", **KW)
     from choreocam.cli.main import main
 
-    assert main(["train", "dance", "--dry-run", "--preset", "tiny", "--prediction", "v", "-o", str(tmp_path / "r3")]) == 0
+    assert main(["train", "dance", "--dry-run", "--preset", "tiny", "--prediction", "v", "-o",
+                 str(tmp_path / "r3")]) == 0
 
 
 @pytest.mark.slow
