@@ -1,59 +1,65 @@
 """Does EnchantDance learn? (issue 10 §6) — slow checks on a synthetic AIST++-layout dataset (issue 7).
 
-Two module fixtures train, on CPU, the tiny Dance VAE (``vae_experiment``) and on top of it the tiny genre-
-conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four genres of
-distinct move vocabularies (krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de bras, half
-time), then generates, for every held-out window of the test split (``ch02`` dances on the ten test music ids:
-songs never seen in training), one window with each genre requested and one with the null genre. Three checks,
-each printing its table (``pytest -s``) with the ground-truth row beside:
+Module fixtures train, on CPU, two tiny Dance VAEs on the same data (``vae_experiment``: the time-local latent
+the generation model uses; ``paper_vae_experiment``: the paper's global latent) and, on the first, the tiny
+genre-conditioned latent denoiser (``experiment``), on the train split of a synthetic AIST++ folder with four
+genres of distinct move vocabularies (krump: stomps, waack: whacks, house: jacks/marches, ballet jazz: port de
+bras, half time); then they generate, for every held-out window of the test split (``ch02`` dances on the test
+music ids: songs never seen in training), one window with each genre requested and one with the null genre.
+The checks, each printing its table (``pytest -s``) with the ground-truth row beside:
 
-1. VAE reconstruction of held-out windows: mean joint position error (SMPL FK of the decoded 219-d vectors
-   against FK of the ground truth, cm) < 0.3 × the data's own variation (mean distance of the held-out poses
-   to their mean pose).
+1. VAE reconstruction of held-out windows, for both latents: mean joint position error (SMPL FK of the decoded
+   219-d vectors against FK of the ground truth, cm) < 0.3 × the data's own variation (mean distance of the
+   held-out poses to their mean pose).
 2. BAS (Bailando, music → dance, :func:`choreocam.evaluation.beat_align.beat_align_score`) of all the dances
-   generated for held-out songs: against their own songs' beats > against the beats of shuffled songs
-   (each window paired with a window of a different song).
+   generated for held-out songs: against their own songs' beats > against the beats of shuffled songs (each
+   window paired with a window of a different song) + ``BAS_MARGIN`` (0.03).
 3. Genre: a nearest-centroid/logistic classifier (:mod:`choreocam.evaluation.genre_motion`) trained on the
    ground-truth train windows rates dances generated with a requested genre (every genre requested for every
    held-out song) as that genre more often than the same songs' null-genre generations, which are rated
    against the same requests (chance = 1/4 when the null-genre dance follows only the music).
 4. BAS of the EDGE-style baseline (issue 10 §5: x₀-prediction on the 151-d motion with its four losses, d 64,
    4 decoder layers, 3000 steps) trained on the same data (``edge_experiment``): own songs > shuffled songs by
-   a margin. Open too: margin +0.034 with seed 0 (0.259 vs 0.225), −0.011 with seed 1 (0.233 vs 0.244); the
-   same model after 5 steps: −0.004.
+   a margin. Still open (``open_issue``): margin +0.034 with seed 0 (0.259 vs 0.225), −0.011 with seed 1
+   (0.233 vs 0.244); the same model after 5 steps: −0.004.
 
 Training choices: motion z-scored per channel (fit on the train windows), L2 reconstruction, dropout off; a
 32-minute dataset with train windows every 4 frames (about 6000); every song in one music style (``funk``, no
 genre's own), so that only the genre condition can say which vocabulary to dance (the music's tempo hints a
-little). The VAE is the ``tiny`` preset widened to d 64 with 4 latent tokens (256 numbers, the paper's latent
-size) and its small-budget options (pre-norm, sinusoidal position init, log σ² offset −6). The denoiser (4 layers,
-d 64) standardises the music features (``music_norm``), trains on the VAE posteriors computed once
+little). The VAEs are the ``tiny`` preset widened to d 64 with its small-budget options (pre-norm, sinusoidal
+position init, log σ² offset −6): the paper's layout with 4 global tokens (256 numbers, the paper's latent
+size), and the generation model's with 20 time-local tokens (``latent_layout="local"``: token k encodes frames
+4k … 4k + 3). The denoiser (4 layers, d 64) standardises the music features (``music_norm``), puts each latent
+token at its segment's music position (``latent_frames``) with its segment's mean music token added
+(``latent_music``), predicts the clean latent (``prediction="x0"``), trains on the VAE posteriors computed once
 (:class:`~choreocam.training.dance_tasks.LatentWindowBatches`) and samples with its EMA weights (0.999).
-Found while developing: with the release's post-norm layers, U(0, 1) position tables and no offset, the VAE
-stays at ≈ 0.7 of the variation after 1500 steps (σ stays ≈ 1: the final LayerNorm shares its bias between μ and
-log σ², which Adam moves by ~lr per step); with 236 train windows (8 minutes, stride 12) it could not generalise
-(PCA with 256 components: 0.39). With raw music features the denoiser ignored the genre one-hot (rated as
-requested 0.21–0.25 against 0.25): the raw MFCCs are ~100× the one-hot and beat channels.
 Sizes: 20 fps (every 3rd 60-fps frame, ChoreoSpectrum3D's rate) and 80-frame (4-s) windows keep the CPU
 cost down.
 
-Measured (2 cores, one thread per run): VAE 2500 steps, held-out error 0.254–0.258 of the variation; the genre
-check at 3000 denoiser steps: rated as requested 0.73 against 0.25 for null-genre generations (0.76 at guidance
-4; 0.44 even with each genre's own music style). BAS does not pass (marked ``open_issue``): generated own vs
-shuffled 0.210 vs 0.217 at 3000 steps (GT 0.423 vs 0.282; the VAE's own reconstructions 0.33 vs 0.26);
-0.225 vs 0.205 after 6000 steps with raw music; no better with a KL weight of 1e-2, guidance 4 or longer
-training. The beat phase of a window is not linearly readable from its latent (R² < 0.1 in-sample) nor the
-latent from the phase: it is entangled with the move content, which the small denoiser does not learn to
-combine with the music's beat positions at these budgets. A time-local latent (``LATENT_LAYOUT = "local"``,
-20 tokens of 4 frames, each at its segment's music position) reconstructs better (0.095 of the variation; its
-reconstructions score BAS 0.414 vs 0.270, nearly the ground truth's) but its generations do not follow the
-beats either (0.277 vs 0.276; 0.274 vs 0.272 with ``latent_music``; 0.268 vs 0.273 after 9000 steps), and the
-genre check falls to 0.39 against 0.25 with it. A probe of the trained denoiser's ε-MSE on held-out windows
-gives the same error with the window's own music and with another song's (0.2405 vs 0.2421 at t = 50 after
-9000 steps): the model takes the music's presence, not its timing — not even its tempo. The same network
-regressing μ from the music directly (no diffusion, 3000 steps) does produce beat-aligned dances (0.274 vs 0.238):
-the ε loss, which weights the clean latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), is the bottleneck.
-``prediction="v"`` at 3000 steps: 0.221 vs 0.230 (global latent), 0.263 vs 0.264 (local, genre 0.71).
+Measured (2 cores, one thread per run, 3000 denoiser steps): VAE held-out error 0.254–0.258 of the variation
+(global) and 0.095 (local); BAS own vs shuffled 0.297 vs 0.221 (denoiser seed 0), 0.289 vs 0.222 (seed 1),
+0.281 vs 0.227 (seed 2) against the ground truth's 0.423 vs 0.276–0.285; the genre check 0.93 against 0.25
+(every seed).
+
+Found while developing (same data, BAS own vs shuffled): the paper's setting — one global latent (here 4
+tokens) and ε-prediction — does not learn the beats at CPU budgets: 0.210 vs 0.217 (genre check 0.73), no better
+with a KL weight of 1e-2, guidance 4, 6000–9000 steps, the local latent (0.277 vs 0.276), ``latent_music``
+(0.274 vs 0.272) or v-prediction (0.221 vs 0.230 global, 0.263 vs 0.264 local); x₀-prediction on the global
+latent neither (0.213 vs 0.231). A probe of the trained local models' clean-latent error on windows noised to
+a given step, with their own song's music, another song's or none, shows why. With ε the music's presence helps
+but not its timing, on train and held-out windows alike (t = 500: 0.341 own vs 0.344 other song, 0.466 none).
+With v the train windows' own music helps far more than another song's (t = 999: 0.76 vs 0.87) but the held-out
+songs' not at all (0.872 vs 0.866): the model memorises its 20 training songs. The ε loss weights the clean
+latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), v's by 1/(1 − ᾱ), x₀'s uniformly: only x₀ learns, from the
+noisy steps where the music must decide where the moves go, a timing that carries over to new songs (held-out,
+t = 500: 0.136 own vs 0.170 other song). The global latent mixes the beat phase with the move content (its
+reconstructions score BAS 0.33 vs 0.26; the local ones 0.414 vs 0.270). The decoded losses (``decoded_weight``,
+``decoded_velocity_weight`` = 1 with v-prediction): 0.273 vs 0.257, at 1.7× the step time. With the release's
+post-norm layers, U(0, 1) position tables and no log σ² offset, the VAE stays at ≈ 0.7 of the variation after
+1500 steps (σ stays ≈ 1: the final LayerNorm shares its bias between μ and log σ², which Adam moves by ~lr per
+step); with 236 train windows (8 minutes, stride 12) it could not generalise (PCA with 256 components: 0.39).
+With raw music features the denoiser ignored the genre one-hot: the raw MFCCs are ~100× the one-hot and beat
+channels.
 """
 
 from __future__ import annotations
@@ -96,8 +102,8 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-# The VAE and genre checks pass and run in CI's slow suite (~8 + ~9 min). The BAS checks (latent model, EDGE
-# baseline) do not pass yet at CPU budgets (neither learns the beat timing robustly), so they are marked open_issue
+# The VAE, BAS and genre checks of the latent model run in CI's slow suite (two VAEs ~8 min each, the denoiser
+# ~9 min). The EDGE baseline's BAS check does not pass robustly at CPU budgets: it is marked open_issue
 # (``pytest -m open_issue``).
 pytestmark = [pytest.mark.timeout(3600)]
 
@@ -109,8 +115,12 @@ TRAIN_STRIDE = 4
 TEST_STRIDE = 20
 MINUTES = 32.0  # synthetic motion in all splits
 D_MODEL = 64
-N_LATENT = 4
-LATENT_LAYOUT = "global"
+PAPER_LATENT = 4  # the reconstruction check of the paper's layout: 4 global tokens of d 64 (its 256 numbers)
+N_LATENT = 20  # the generation model's VAE: a time-local latent, one token per 4-frame segment
+LATENT_LAYOUT = "local"
+LATENT_MUSIC = True  # each latent token also gets its segment's mean music token
+PREDICTION = "x0"  # the denoiser predicts the clean latent (the paper's ε does not learn the beats here)
+BAS_MARGIN = 0.03
 VAE_STEPS = 2500
 LATENT_STEPS = 3000
 LATENT_EMA = 0.999  # sample with the EMA weights
@@ -196,12 +206,15 @@ def _print_bas(title: str, b: dict) -> None:
           f"{b['gen_motion_beats']:.1f}")
 
 
-def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
-    """Build the data and train the VAE; score its held-out reconstruction."""
+def run_vae_experiment(workdir: Path, seed: int = SEED, *, n_latent: int = N_LATENT,
+                       layout: str = LATENT_LAYOUT, root: Path | None = None) -> dict:
+    """Build the data (or reuse the one at ``root``) and train the VAE; score its held-out reconstruction."""
     t_start = time.perf_counter()
     timings = {}
-    root = workdir / "aistpp"
-    synth_aistpp(root, preset="small", seed=seed, genres=GENRES, minutes=MINUTES, music_style=MUSIC_STYLE or None)
+    if root is None:
+        root = workdir / "aistpp"
+        synth_aistpp(root, preset="small", seed=seed, genres=GENRES, minutes=MINUTES,
+                     music_style=MUSIC_STYLE or None)
     train = AistppWindowDataset(root, split="train", protocol=_protocol(TRAIN_STRIDE), music_kind="fact35")
     test = AistppWindowDataset(root, split="test", protocol=_protocol(TEST_STRIDE), music_kind="fact35")
     timings["data"] = time.perf_counter() - t_start
@@ -211,8 +224,8 @@ def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     # 1. the VAE
     t0 = time.perf_counter()
     torch.manual_seed(seed)
-    vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0, n_latent_tokens=N_LATENT,
-                               latent_layout=LATENT_LAYOUT)
+    vae_cfg = dance_vae_preset("tiny", d_model=D_MODEL, ffn_dim=2 * D_MODEL, dropout=0.0, n_latent_tokens=n_latent,
+                               latent_layout=layout)
     norm = fit_motion_normalizer(train, kind="zscore")
     vae_task = DanceVAETask(DanceVAETaskConfig(model=vae_cfg, reconstruction="l2", kl_weight=KL_WEIGHT),
                             normalizer=norm)
@@ -229,6 +242,7 @@ def run_vae_experiment(workdir: Path, seed: int = SEED) -> dict:
     variation = float(np.linalg.norm(j_gt - j_gt.reshape(-1, 24, 3).mean(axis=0), axis=-1).mean()) * 100
     timings["total"] = time.perf_counter() - t_start
     return {"rec_err_cm": rec_err, "variation_cm": variation, "timings": timings, "n_train": len(train),
+            "latent": f"{n_latent} {layout} tokens of d {D_MODEL}",
             "n_test": len(test), "root": root, "train": train, "test": test, "norm": norm, "vae": vae, "tb": tb,
             "j_gt": j_gt, "code_of": code_of, "genre_map": genre_map}
 
@@ -243,11 +257,12 @@ def run_generation_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
     # 2. the latent denoiser on top (genre-conditioned; music and genre dropped for guidance)
     t0 = time.perf_counter()
     torch.manual_seed(seed + 1)
-    den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, n_latent_tokens=N_LATENT, ffn_dim=2 * D_MODEL,
-                                     n_layers=4, music_dim=35, n_genres=len(GENRES), dropout=0.0,
+    local = vae.config.latent_layout == "local"
+    den_cfg = latent_denoiser_preset("tiny", d_model=D_MODEL, n_latent_tokens=vae.config.n_latent_tokens,
+                                     ffn_dim=2 * D_MODEL, n_layers=4, music_dim=35, n_genres=len(GENRES), dropout=0.0,
                                      music_encoder_dim=D_MODEL, music_encoder_ffn_dim=2 * D_MODEL,
-                                     time_embed_dim=D_MODEL, music_norm=MUSIC_NORM,
-                                     latent_frames=FRAMES if LATENT_LAYOUT == "local" else 0)
+                                     time_embed_dim=D_MODEL, music_norm=MUSIC_NORM, prediction=PREDICTION,
+                                     latent_frames=FRAMES if local else 0, latent_music=LATENT_MUSIC and local)
     lat_task = LatentDiffusionTask(LatentTaskConfig(denoiser=den_cfg, genre_map=genre_map, music_drop=MUSIC_DROP,
                                                     genre_drop=GENRE_DROP, null_drop=NULL_DROP,
                                                     latent_target=LATENT_TARGET), vae, normalizer=norm,
@@ -329,7 +344,15 @@ def run_edge_experiment(workdir: Path, v: dict, seed: int = SEED) -> dict:
 
 @pytest.fixture(scope="module")
 def vae_experiment(tmp_path_factory):
+    """The generation model's VAE (time-local latent); builds the data."""
     return run_vae_experiment(tmp_path_factory.mktemp("dance_vae"))
+
+
+@pytest.fixture(scope="module")
+def paper_vae_experiment(vae_experiment, tmp_path_factory):
+    """The paper's latent layout (global tokens) on the same data."""
+    return run_vae_experiment(tmp_path_factory.mktemp("dance_vae_paper"), n_latent=PAPER_LATENT, layout="global",
+                              root=vae_experiment["root"])
 
 
 @pytest.fixture(scope="module")
@@ -338,10 +361,11 @@ def experiment(vae_experiment, tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_vae_reconstructs_held_out_windows(vae_experiment):
-    e = vae_experiment
+@pytest.mark.parametrize("which", ["paper_vae_experiment", "vae_experiment"])
+def test_vae_reconstructs_held_out_windows(which, request):
+    e = request.getfixturevalue(which)
     ratio = e["rec_err_cm"] / e["variation_cm"]
-    print(f"\n[VAE] {e['n_train']} train / {e['n_test']} held-out windows; timings (s) "
+    print(f"\n[VAE, {e['latent']}] {e['n_train']} train / {e['n_test']} held-out windows; timings (s) "
           f"{ {k: round(v, 1) for k, v in e['timings'].items()} }")
     print(f"{'':24s}{'joint error cm':>16s}")
     print(f"{'GT (held-out variation)':24s}{e['variation_cm']:16.2f}")
@@ -365,12 +389,14 @@ def test_edge_baseline_follows_its_songs_beats(edge_experiment):
     assert b["gen_own"] > b["gen_shuffled"] + EDGE_MARGIN
 
 
-@pytest.mark.open_issue
+@pytest.mark.slow
 def test_generated_dances_follow_their_songs_beats(experiment):
     b = experiment["bas"]
+    print(f"\n{experiment['n_test']} held-out windows × {len(GENRES) + 1} (every genre and the null genre); "
+          f"timings (s) { {k: round(v, 1) for k, v in experiment['timings'].items()} }")
     _print_bas("BAS", b)
-    assert b["gt_own"] > b["gt_shuffled"]  # the data itself is beat-aligned (else the check means nothing)
-    assert b["gen_own"] > b["gen_shuffled"]
+    assert b["gt_own"] > b["gt_shuffled"] + 0.05  # the data itself is beat-aligned (else the check means nothing)
+    assert b["gen_own"] > b["gen_shuffled"] + BAS_MARGIN
 
 
 @pytest.mark.slow

@@ -21,7 +21,9 @@ engine.
   (0.00085 → 0.012); ε-prediction, MSE. Condition dropout (classifier-free guidance; the release has none):
   music and genre dropped independently with ``music_drop`` / ``genre_drop`` (0.1 each), and both together with
   ``null_drop`` (0.1): the rows guidance uses as its unconditional branch (no music tokens with the denoiser's
-  ``short_unconditional``).
+  ``short_unconditional``). The denoiser's ``prediction`` sets the target (ε, the paper's; v; z₀). Optional
+  decoded losses (ours, as EDGE's on the motion): ``decoded_weight``·MSE and ``decoded_velocity_weight``·MSE of
+  frame differences between the frozen decoder's frames of the predicted ẑ₀ and the window's normalised frames.
 * :class:`EdgeTask` (§6.2): x₀-prediction on the min–max normalised 151-d vectors, cosine schedule, music
   dropped with p = 0.25, ``L = 0.636·L_simple + 2.964·L_vel + 0.646·L_FK + 10.942·L_foot``: L_simple = MSE
   over all 151 channels, L_vel = MSE of frame differences of channels 4–150, L_FK = MSE of FK joints from
