@@ -95,6 +95,7 @@ def test_a_local_latent_and_prediction_from_the_command_line(tmp_path, data, son
     with pytest.warns(UserWarning, match="unconditional"):
         assert "2.0 s of dance" in dance_generate(song, run, tmp_path / "d.npz", seconds=2.0, steps=2, seed=0)
     assert den.latent_frames == loaded.window == 200  # each latent token at its segment's music position
+    assert den.latent_music  # with its segment's mean music token
     text = train_dance("dance", None, Path("unused"), preset="tiny", latent_tokens=8, latent_layout="local",
                        **{**KW, "dry_run": True})  # FLOPs on the meta device, with the local masks
     assert "Dance VAE" in text and "latent denoiser" in text

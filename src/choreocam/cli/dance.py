@@ -365,7 +365,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
         dry_run: print the parameters and FLOPs per window and exit.
         latent_tokens, latent_layout: the VAE's ``n_latent_tokens`` and ``latent_layout`` (``global`` / ``local``)
             instead of the preset's (the VAE stage only; the diffusion stage follows the trained VAE, and with a
-            local latent puts each latent token at its segment's music position).
+            local latent puts each latent token at its segment's music position and adds the segment's mean music
+            token to it: ``latent_frames``, ``latent_music``).
         prediction: the latent denoiser's ``prediction`` (``eps``, the paper's; ``v``; ``x0``) instead of the
             preset's (the diffusion stage only; EDGE predicts x₀).
 
@@ -471,8 +472,9 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
             if isinstance(vae_info, Mapping) and vae_info.get("window") not in (None, d.window):
                 warnings.warn(f"{vae_dir}: the VAE was trained on {vae_info.get('window')}-frame windows, the "
                               f"diffusion stage gets {d.window}", stacklevel=2)
+            local = vae.config.latent_layout == "local"  # each token at its segment's music, with its mean added
             den = dataclasses.replace(den_cfg, d_model=vae.config.d_model, n_latent_tokens=vae.config.n_latent_tokens,
-                                      latent_frames=d.window if vae.config.latent_layout == "local" else 0)
+                                      latent_frames=d.window if local else 0, latent_music=local)
             lcfg = LatentTaskConfig(denoiser=den, genre_map=d.genre_map)
             task = LatentDiffusionRunTask(lcfg, vae, normalizer=norm, run_info=info,
                                           music_stats=_music_stats(d.train))
