@@ -41,24 +41,24 @@ Measured (2 cores, one thread per run, 3000 denoiser steps): VAE held-out error 
 0.281 vs 0.227 (seed 2) against the ground truth's 0.423 vs 0.276–0.285; the genre check 0.93 against 0.25
 (every seed).
 
-Found while developing (same data, BAS own vs shuffled): the paper's setting — one global latent (here 4
-tokens) and ε-prediction — does not learn the beats at CPU budgets: 0.210 vs 0.217 (genre check 0.73), no better
-with a KL weight of 1e-2, guidance 4, 6000–9000 steps, the local latent (0.277 vs 0.276), ``latent_music``
-(0.274 vs 0.272) or v-prediction (0.221 vs 0.230 global, 0.263 vs 0.264 local); x₀-prediction on the global
-latent neither (0.213 vs 0.231). A probe of the trained local models' clean-latent error on windows noised to
-a given step, with their own song's music, another song's or none, shows why. With ε the music's presence helps
-but not its timing, on train and held-out windows alike (t = 500: 0.341 own vs 0.344 other song, 0.466 none).
-With v the train windows' own music helps far more than another song's (t = 999: 0.76 vs 0.87) but the held-out
-songs' not at all (0.872 vs 0.866): the model memorises its 20 training songs. The ε loss weights the clean
-latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), v's by 1/(1 − ᾱ), x₀'s uniformly: only x₀ learns, from the
-noisy steps where the music must decide where the moves go, a timing that carries over to new songs (held-out,
-t = 500: 0.136 own vs 0.170 other song). The global latent mixes the beat phase with the move content (its
-reconstructions score BAS 0.33 vs 0.26; the local ones 0.414 vs 0.270). The decoded losses (``decoded_weight``,
-``decoded_velocity_weight`` = 1 with v-prediction): 0.273 vs 0.257, at 1.7× the step time. With the release's
-post-norm layers, U(0, 1) position tables and no log σ² offset, the VAE stays at ≈ 0.7 of the variation after
-1500 steps (σ stays ≈ 1: the final LayerNorm shares its bias between μ and log σ², which Adam moves by ~lr per
-step); with 236 train windows (8 minutes, stride 12) it could not generalise (PCA with 256 components: 0.39).
-With raw music features the denoiser ignored the genre one-hot: the raw MFCCs are ~100× the one-hot and beat
+Found while developing (same data, BAS own vs shuffled): the paper's setting — one global latent (here 4 tokens)
+and ε-prediction — does not learn the beats at CPU budgets: 0.210 vs 0.217 (genre check 0.73), no better with a KL
+weight of 1e-2, guidance 4, 6000–9000 steps, the local latent (0.277 vs 0.276), ``latent_music`` (0.274 vs 0.272)
+or v-prediction (0.221 vs 0.230 global, 0.263 vs 0.264 local); x₀-prediction on the global latent neither (0.213 vs
+0.231), nor on the local latent without ``latent_music`` (0.248 vs 0.256). A probe of the trained local models'
+clean-latent error on windows noised to a given step, with their own song's music, another song's or none, shows
+why. With ε the music's presence helps but not its timing, on train and held-out windows alike (t = 500: 0.341 own
+vs 0.344 other song, 0.466 none). With v the train windows' own music helps far more than another song's (t = 999:
+0.76 vs 0.87) but the held-out songs' not at all (0.872 vs 0.866): the model memorises its 20 training songs. The ε
+loss weights the clean latent's error by ᾱ/(1 − ᾱ) (≈ 0.005 at t = 999), v's by 1/(1 − ᾱ), x₀'s uniformly: only x₀
+learns, from the noisy steps where the music must decide where the moves go, a timing that carries over to new
+songs (held-out, t = 500: 0.136 own vs 0.170 other song). The global latent mixes the beat phase with the move
+content (its reconstructions score BAS 0.33 vs 0.26; the local ones 0.414 vs 0.270). The decoded losses
+(``decoded_weight``, ``decoded_velocity_weight`` = 1 with v-prediction): 0.273 vs 0.257, at 1.7× the step time.
+With the release's post-norm layers, U(0, 1) position tables and no log σ² offset, the VAE stays at ≈ 0.7 of the
+variation after 1500 steps (σ stays ≈ 1: the final LayerNorm shares its bias between μ and log σ², which Adam moves
+by ~lr per step); with 236 train windows (8 minutes, stride 12) it could not generalise (PCA with 256 components:
+0.39). With raw music features the denoiser ignored the genre one-hot: the raw MFCCs are ~100× the one-hot and beat
 channels.
 """
 
