@@ -309,6 +309,18 @@ def test_cached_latents_give_the_same_loss_and_validate(cs3d):
         LatentWindowBatches([], vae)
 
 
+def _oracle(task: LatentDiffusionTask, z0: torch.Tensor, prediction: str):  # noqa: ANN202
+    """A denoiser forward that outputs the exact ε, v = √ᾱ·ε − √(1−ᾱ)·z₀ or z₀ of its noised input of ``z0``."""
+    alphas = task.schedule.alphas_cumprod
+
+    def forward(z_t, t, *args):  # noqa: ANN001, ANN202
+        a = alphas[t].to(z_t.dtype).view(-1, 1, 1)
+        eps = (z_t - a.sqrt() * z0) / (1 - a).sqrt()
+        return {"eps": eps, "v": a.sqrt() * eps - (1 - a).sqrt() * z0, "x0": z0}[prediction]
+
+    return forward
+
+
 @pytest.mark.parametrize("prediction", ["eps", "v", "x0"])
 def test_latent_loss_is_zero_for_the_true_target_of_each_prediction(prediction, monkeypatch):
     """A denoiser that outputs the exact ε, v = √ᾱ·ε − √(1−ᾱ)·z₀ or z₀ of its input gets loss 0; zeros do not."""
@@ -319,14 +331,7 @@ def test_latent_loss_is_zero_for_the_true_target_of_each_prediction(prediction, 
     mu = torch.randn(4, 1, 32)
     batch = {"latent_mean": mu, "latent_logvar": torch.full_like(mu, -30.0), "music": torch.randn(4, 10, 16),
              "genre": torch.tensor([0, 1, 2, 3])}
-    alphas = task.schedule.alphas_cumprod
-
-    def oracle(z_t, t, *args):  # noqa: ANN001, ANN202
-        a = alphas[t].to(z_t.dtype).view(-1, 1, 1)
-        eps = (z_t - a.sqrt() * mu) / (1 - a).sqrt()
-        return {"eps": eps, "v": a.sqrt() * eps - (1 - a).sqrt() * mu, "x0": mu}[prediction]
-
-    monkeypatch.setattr(task.model.denoiser, "forward", oracle)
+    monkeypatch.setattr(task.model.denoiser, "forward", _oracle(task, mu, prediction))
     out = task(batch)
     assert set(out.terms) == {f"{prediction}_mse"} and float(out.total) < 1e-8
     monkeypatch.setattr(task.model.denoiser, "forward", lambda z_t, *a: torch.zeros_like(z_t))
@@ -350,14 +355,7 @@ def test_latent_decoded_losses_known_answer(prediction, monkeypatch):
     vel = float((((x_hat[:, 1:] - x_hat[:, :-1]) - (x[:, 1:] - x[:, :-1])) ** 2).mean())
     batch = {"latent_mean": mu, "latent_logvar": logvar, "motion": x, "music": torch.randn(3, 12, 16),
              "genre": torch.tensor([0, 1, 2])}
-    alphas = task.schedule.alphas_cumprod
-
-    def oracle(z_t, t, *args):  # noqa: ANN001, ANN202
-        a = alphas[t].to(z_t.dtype).view(-1, 1, 1)
-        eps = (z_t - a.sqrt() * mu) / (1 - a).sqrt()
-        return {"eps": eps, "v": a.sqrt() * eps - (1 - a).sqrt() * mu, "x0": mu}[prediction]
-
-    monkeypatch.setattr(task.model.denoiser, "forward", oracle)
+    monkeypatch.setattr(task.model.denoiser, "forward", _oracle(task, mu, prediction))
     out = task(batch)
     assert set(out.terms) == {f"{prediction}_mse", "decoded", "decoded_velocity"}
     assert float(out.terms[f"{prediction}_mse"]) < 1e-8
