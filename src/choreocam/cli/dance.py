@@ -393,7 +393,9 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
     if vae_overrides and edge:
         raise UsageError("--latent-tokens / --latent-layout are Dance VAE options; EDGE has no latent")
     if prediction is not None:
-        if prediction not in ("eps", "v", "x0"):
+        from choreocam.diffusion.parameterization import PREDICTIONS
+
+        if prediction not in PREDICTIONS:
             raise UsageError(f"--prediction must be eps, v or x0, got {prediction!r}")
         if edge:
             raise UsageError("--prediction is a latent denoiser option; EDGE always predicts x0")

@@ -64,7 +64,12 @@ from choreocam.diffusion import (
     sample,
 )
 from choreocam.diffusion.guidance import InpaintConstraint
-from choreocam.diffusion.parameterization import DIFFUSERS_PREDICTION, check_prediction
+from choreocam.diffusion.parameterization import (
+    DIFFUSERS_PREDICTION,
+    check_prediction,
+    split_prediction,
+    training_target,
+)
 from choreocam.geometry.smpl import SMPL_FOOT_JOINTS, SMPL_N_JOINTS, smpl_forward_kinematics
 from choreocam.models.dance_denoiser import LatentDenoiser, LatentDenoiserAdapter, LatentDenoiserConfig
 from choreocam.models.dance_vae import DanceVAE, DanceVAEConfig, frame_mask
@@ -172,6 +177,12 @@ def _masked_mean(values: Tensor, mask: Tensor) -> Tensor:
     m = mask.to(values.dtype).reshape(mask.shape + (1,) * (values.ndim - 2))
     per = values[0, 0].numel() if values.ndim > 2 else 1
     return (values * m).sum() / (m.sum() * per).clamp(min=1.0)
+
+
+def _velocity_mse(pred: Tensor, target: Tensor, valid: Tensor) -> Tensor:
+    """MSE of the frame differences of ``pred`` and ``target (B, T, D)`` over pairs of valid frames."""
+    pair = valid[:, 1:] & valid[:, :-1]
+    return _masked_mean(((pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])) ** 2, pair)
 
 
 def _fk_219(vectors: Tensor) -> Tensor:
@@ -401,8 +412,7 @@ class DanceVAETask(nn.Module):
         terms = {"reconstruction": rec, "kl": kl}
         total = c.rec_weight * rec + c.kl_weight * kl
         if c.velocity_weight > 0:
-            pair = valid[:, 1:] & valid[:, :-1]
-            vel = _masked_mean(((x_hat[:, 1:] - x_hat[:, :-1]) - (x[:, 1:] - x[:, :-1])) ** 2, pair)
+            vel = _velocity_mse(x_hat, x, valid)
             terms["velocity"] = vel
             total = total + c.velocity_weight * vel
         if c.fk_weight > 0:
@@ -638,13 +648,7 @@ class LatentDiffusionTask(nn.Module):
         out = den(z_t, t.to(dev), music, self._genres(genre, b, dev), keep["music"], keep.get("genre"))
         pred = den.config.prediction
         a = self.schedule.alphas_cumprod[t].to(device=dev, dtype=z0.dtype).view(-1, 1, 1)
-        if pred == "eps":
-            target = noise
-        elif pred == "x0":
-            target = z0
-        else:  # v = √ᾱ·ε − √(1−ᾱ)·z₀
-            target = a.sqrt() * noise - (1 - a).sqrt() * z0
-        mse = F.mse_loss(out, target)
+        mse = F.mse_loss(out, training_target(z0, noise, a, prediction=pred))
         terms = {f"{pred}_mse": mse}
         total = mse
         if c.decodes:
@@ -652,21 +656,14 @@ class LatentDiffusionTask(nn.Module):
             if x.shape[-1] != vae.config.input_dim:
                 raise ConfigError(f"LatentDiffusionTask: motion has {x.shape[-1]} channels, the VAE "
                                   f"{vae.config.input_dim}")
-            if pred == "x0":
-                z0_hat = out
-            elif pred == "v":
-                z0_hat = a.sqrt() * z_t - (1 - a).sqrt() * out
-            else:
-                z0_hat = (z_t - (1 - a).sqrt() * out) / a.sqrt()
+            z0_hat = split_prediction(out, z_t, a, prediction=pred)[0]
             valid = frame_mask(x.shape[0], x.shape[1], mask=mask, device=dev)
             x_hat = vae.decode(z0_hat, x.shape[1], mask=valid)
             if c.decoded_weight > 0:
                 terms["decoded"] = _masked_mean((x_hat - x) ** 2, valid)
                 total = total + c.decoded_weight * terms["decoded"]
             if c.decoded_velocity_weight > 0:
-                pair = valid[:, 1:] & valid[:, :-1]
-                terms["decoded_velocity"] = _masked_mean(((x_hat[:, 1:] - x_hat[:, :-1]) - (x[:, 1:] - x[:, :-1]))
-                                                         ** 2, pair)
+                terms["decoded_velocity"] = _velocity_mse(x_hat, x, valid)
                 total = total + c.decoded_velocity_weight * terms["decoded_velocity"]
         metrics = {"t_mean": t.float().mean().to(dev) / c.num_train_timesteps, "latent_std": z0.std().detach()}
         return LossOutput(total=total, terms=terms, metrics=metrics)
