@@ -118,7 +118,9 @@ def test_build_replaces_an_existing_output_atomically(tmp_path, rng):
     assert main(["vmd", "dump", str(vmd), "-o", str(js)]) == 0
     target = tmp_path / "old.vmd"
     target.write_bytes(b"old")
-    assert main(["vmd", "build", str(js), "-o", str(target)]) == 0
+    assert main(["vmd", "build", str(js), "-o", str(target)]) == 2  # refused without --force
+    assert target.read_bytes() == b"old"
+    assert main(["vmd", "build", str(js), "-o", str(target), "--force"]) == 0
     assert target.read_bytes() == vmd.read_bytes()
 
 

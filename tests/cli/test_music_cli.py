@@ -65,5 +65,5 @@ def test_music_generate_writes_the_song_and_its_ground_truth(tmp_path, capsys):
     meta = json.loads(out.with_suffix(".json").read_text())
     info = soundfile.info(str(out))
     assert info.duration == pytest.approx(6.0, abs=1e-3) and meta["style"] == "house" and meta["beat_times"]
-    assert main(["music", "generate", "-o", str(out), "--style", "polka"]) == 2
+    assert main(["music", "generate", "-o", str(out), "--style", "polka", "--force"]) == 2
     assert "polka" in capsys.readouterr().err

@@ -31,6 +31,7 @@ import numpy as np
 
 from choreocam.audio.io import resample
 from choreocam.core.errors import ConfigError
+from choreocam.core.limits import MAX_FPS
 
 __all__ = [
     "BAILANDO438_LAYOUT",
@@ -294,6 +295,6 @@ def _start_bpm(start_bpm: float | None) -> float:
 
 def _check_fps(fps: float) -> None:
     if isinstance(fps, bool) or not isinstance(fps, int | float | np.integer | np.floating) or not (
-        math.isfinite(fps) and fps > 0
+        math.isfinite(fps) and 0 < fps <= MAX_FPS
     ):
-        raise ConfigError(f"fps must be a positive number of frames per second, got {fps!r}")
+        raise ConfigError(f"fps must be a frame rate in (0, {MAX_FPS:g}] frames per second, got {fps!r}")

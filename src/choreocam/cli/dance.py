@@ -540,7 +540,7 @@ def _describe(dance: Any, loaded: Any, steps: int, seed: int) -> str:
 def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = "auto",
                    genre_checkpoint: Path | None = None, seconds: float | None = None, seed: int = 0,
                    steps: int = 50, guidance: float | None = None, model: Path | None = None, legs: str = "fk",
-                   progress: Any = None) -> str:
+                   progress: Any = None, force: bool = False) -> str:
     """``choreocam dance generate``: a dance for a song from a ``train dance`` run, written by suffix
     (``.vmd`` retargeted onto ``model`` or the mannequin, ``.bvh`` SMPL skeleton, ``.npz`` AMASS).
 
@@ -559,7 +559,7 @@ def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = 
     Raises:
         UsageError: a bad suffix or option, output equal to an input, a run without a generator.
     """
-    from choreocam.core.paths import ensure_distinct
+    from choreocam.core.paths import check_output
     from choreocam.pipelines.dance import DANCE_SUFFIXES, write_dance
 
     output = Path(output)
@@ -567,7 +567,7 @@ def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = 
         raise UsageError(f"{output}: -o must end in {', '.join(DANCE_SUFFIXES)}")
     if legs not in ("fk", "ik"):
         raise UsageError(f"--legs must be fk or ik, got {legs!r}")
-    ensure_distinct(output, music, *([model] if model is not None else []))
+    check_output(output, force=force, inputs=[music, model])
     mmd_model = None
     if model is not None:
         from choreocam.formats.model import read_model
@@ -596,6 +596,10 @@ def film_dance_model(song: Path, out_dir: Path, *, dance_model: Path, genre: str
         raise UsageError("give --dance or --dance-model, not both")
     if music_offset != int(music_offset) or music_offset < 0:
         raise UsageError(f"--music-offset must be a whole number of frames >= 0, got {music_offset!r}")
+    from choreocam.pipelines.film import check_film_outputs
+
+    check_film_outputs(out_dir, model_given=model is not None, render=film_options.get("render", True),
+                       force=film_options.get("force", False), inputs=[song, model])
     mmd_model = None
     if model is not None:
         from choreocam.formats.model import read_model

@@ -26,6 +26,15 @@ def _runs(items: list[str]) -> dict[float, list[Path]]:
     return runs
 
 
+def _check_out(out: Path | None, force: bool, *, tradeoff: bool = False) -> None:
+    """The -o folder: its parent must exist, and earlier metrics in it are kept unless --force."""
+    from choreocam.core.paths import check_output_folder
+
+    if out is not None:
+        names = ["tradeoff.json", "tradeoff.md"] if tradeoff else ["metrics.json", "metrics.md"]
+        check_output_folder(out, names=names, force=force)
+
+
 def _table(report) -> str:  # noqa: ANN001 - MetricReport
     from choreocam.evaluation.suite import markdown_table
 
@@ -60,7 +69,8 @@ def eval_camera_checkpoint(checkpoint: Path, gt: Path, *, out: Path | None, step
 
 
 def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str], vmd_mode: str,
-                plots: bool, checkpoint: Path | None = None, steps: int = 50, seed: int = 0) -> str:
+                plots: bool, checkpoint: Path | None = None, steps: int = 50, seed: int = 0,
+                force: bool = False) -> str:
     from choreocam.pipelines.evaluate import evaluate_camera_dirs, evaluate_camera_runs
 
     if vmd_mode not in ("dcm", "mmd"):
@@ -68,6 +78,7 @@ def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str]
     if sum([bool(pred), bool(runs), checkpoint is not None]) != 1:
         raise UsageError("give one of --pred FOLDER (repeat it for several seeds), --run WEIGHT=FOLDER or "
                          "--checkpoint RUN_DIR")
+    _check_out(out, force, tradeoff=bool(runs))
     if checkpoint is not None:
         return eval_camera_checkpoint(checkpoint, gt, out=out, steps=steps, seed=seed, plots=plots)
     if runs:
@@ -84,13 +95,14 @@ def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str]
 
 
 def eval_dance(pred: list[Path], gt: Path, *, protocol: str, out: Path | None, music: Path | None, beats: str,
-               plots: bool) -> str:
+               plots: bool, force: bool = False) -> str:
     from choreocam.pipelines.evaluate import evaluate_dance_dirs
 
     if not pred:
         raise UsageError("give --pred FOLDER (repeat it for several seeds)")
     if beats not in ("bailando438", "tracker"):
         raise UsageError(f"--beats must be bailando438 or tracker, got {beats!r}")
+    _check_out(out, force)
     report = evaluate_dance_dirs(pred if len(pred) > 1 else pred[0], gt, protocol=protocol, out_dir=out,
                                  music_dir=music, beat_source=beats, plots=plots)
     tail = f"\n\nwrote {out}/metrics.json, metrics.md" + (" and plots" if plots else "") if out is not None else ""

@@ -10,6 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from choreocam.core.errors import UsageError
+from choreocam.core.limits import check_frame_offset
 
 __all__ = ["camera_generate", "demo", "director_config", "film", "stage_progress"]
 
@@ -109,8 +110,7 @@ def _options(*, music_offset: float, seed: int, size: str, render: bool, force: 
     from choreocam.pipelines.film import FilmOptions
     from choreocam.render.preview import parse_size
 
-    if music_offset != int(music_offset):
-        raise UsageError(f"--music-offset must be a whole number of frames, got {music_offset!r}")
+    check_frame_offset(music_offset, name="--music-offset")
     width, height = parse_size(size)
     return FilmOptions(music_offset=int(music_offset), seed=seed, render=render, width=width, height=height,
                        force=force, director=director)
@@ -175,10 +175,10 @@ def _model_camera(checkpoint: Path, song, joints, *, seed: int, steps: int, gw1:
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
                     music_offset: float, seed: int, shots_per_minute: float | None = None,
                     intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
-                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0) -> str:
+                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False) -> str:
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
-    from choreocam.core.paths import ensure_distinct
+    from choreocam.core.paths import check_output, require_file
     from choreocam.director import shot_statistics
     from choreocam.formats.model import read_model
     from choreocam.formats.vmd import read_vmd, write_vmd
@@ -188,9 +188,11 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
     style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
     if output.suffix.lower() != ".vmd":
         raise UsageError(f"{output}: the camera must be written as a .vmd file")
-    if music_offset != int(music_offset):
-        raise UsageError(f"--music-offset must be a whole number of frames, got {music_offset!r}")
-    ensure_distinct(output, music, motion, *([model] if model is not None else []))
+    check_frame_offset(music_offset, name="--music-offset")
+    check_output(output, force=force, inputs=[music, motion, model])
+    for path, what in ((music, "song"), (motion, "dance"), (model, "model")):
+        if path is not None:
+            require_file(path, what=what)
     vmd = read_vmd(motion)
     if len(vmd.bones) == 0:
         raise UsageError(f"{motion}: not a dance motion (it has no bone keys)")

@@ -50,6 +50,9 @@ app.add_typer(train_app, name="train")
 dance_app = typer.Typer(help="Learned dances (EnchantDance, EDGE): generate them for a song.", no_args_is_help=True)
 app.add_typer(dance_app, name="dance")
 
+#: Every command that writes files refuses to replace an existing one unless given --force.
+Force = Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")]
+
 
 def _version(value: bool) -> None:
     if value:
@@ -80,17 +83,19 @@ def vmd_dump(
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="JSON file to write (default: stdout).")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Write the whole VMD file as JSON, values exactly as stored, keys in file order."""
-    from choreocam.core.paths import ensure_distinct
+    from choreocam.core.paths import check_output
     from choreocam.formats.vmd import read_vmd
     from choreocam.formats.vmd_json import vmd_to_json_text, write_vmd_json
 
+    if output is not None:
+        check_output(output, force=force, inputs=[file])
     motion = read_vmd(file)
     if output is None:
         sys.stdout.write(vmd_to_json_text(motion))
         return
-    ensure_distinct(output, file)
     write_vmd_json(motion, output)
 
 
@@ -98,13 +103,14 @@ def vmd_dump(
 def vmd_build(
     file: Annotated[Path, typer.Argument(help="A JSON file written by `choreocam vmd dump`.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="VMD file to write.")],
+    force: Force = False,
 ) -> None:
     """Build a VMD file from its JSON form: the exact inverse of `vmd dump`."""
-    from choreocam.core.paths import ensure_distinct
+    from choreocam.core.paths import check_output
     from choreocam.formats.vmd import write_vmd
     from choreocam.formats.vmd_json import read_vmd_json
 
-    ensure_distinct(output, file)
+    check_output(output, force=force, inputs=[file])
     write_vmd(read_vmd_json(file), output)
 
 
@@ -119,6 +125,7 @@ def camera_sample(
     convention: Annotated[
         str | None, typer.Option(help="Camera rotation convention mmd|dcm (default: as --interpolation).")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Sample a camera VMD per frame: raw key values plus the right-handed eye and axes, as .npz.
 
@@ -128,7 +135,8 @@ def camera_sample(
     """
     from choreocam.cli.playback import write_camera_samples
 
-    typer.echo(write_camera_samples(file, output, fps=fps, interpolation=interpolation, convention=convention))
+    typer.echo(write_camera_samples(file, output, fps=fps, interpolation=interpolation, convention=convention,
+                                            force=force))
 
 
 @motion_app.command("bake")
@@ -139,6 +147,7 @@ def motion_bake(
         Path | None, typer.Option("--model", help="PMX/PMD model to play it on (default: the built-in mannequin).")
     ] = None,
     fps: Annotated[float, typer.Option(help="Output frame rate.")] = 30.0,
+    force: Force = False,
 ) -> None:
     """Play a dance VMD on a model and write joint positions as .npz.
 
@@ -147,17 +156,23 @@ def motion_bake(
     """
     from choreocam.cli.playback import write_baked_motion
 
-    typer.echo(write_baked_motion(motion, output, model=model, fps=fps))
+    typer.echo(write_baked_motion(motion, output, model=model, fps=fps, force=force))
 
 
 @model_app.command("mannequin")
 def model_mannequin(
     output: Annotated[Path, typer.Option("-o", "--output", help="The .pmx file to write.")],
+    force: Force = False,
 ) -> None:
     """Write choreocam's built-in mannequin: the MMD standard bone set, standard IK, a low-poly mesh."""
     from choreocam.convert.mannequin import build_mannequin
+    from choreocam.core.errors import UsageError
+    from choreocam.core.paths import check_output
     from choreocam.formats.pmx import write_pmx
 
+    if output.suffix.lower() != ".pmx":
+        raise UsageError(f"{output}: the mannequin is written as PMX; name the output .pmx")
+    check_output(output, force=force)
     model = build_mannequin()
     write_pmx(model, output)
     typer.echo(f"wrote {output}: {len(model.skeleton)} bones, {model.mesh.n_vertices} vertices")
@@ -177,11 +192,13 @@ def music_features_cmd(
     jukebox_weights: Annotated[
         Path | None, typer.Option(help="Folder with the Jukebox 5b weights (--kind jukebox; needs jukemirlib).")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Compute music features with one row per motion frame and write them as .npy (float32)."""
     from choreocam.cli.music import write_features
 
-    message = write_features(song, output, kind=kind, fps=fps, start_bpm=start_bpm, jukebox_weights=jukebox_weights)
+    message = write_features(song, output, kind=kind, fps=fps, start_bpm=start_bpm, jukebox_weights=jukebox_weights,
+                             force=force)
     typer.echo(message)
 
 
@@ -193,11 +210,12 @@ def music_beats_cmd(
     ] = None,
     fps: Annotated[float, typer.Option(help="Motion frame rate of the beat and downbeat frame indices.")] = 30.0,
     start_bpm: Annotated[float | None, typer.Option(help="Tempo prior for the beat tracker.")] = None,
+    force: Force = False,
 ) -> None:
     """Beats, downbeats (frame indices at --fps) and tempo of a song, as JSON."""
     from choreocam.cli.music import write_beats
 
-    typer.echo(write_beats(song, output, fps=fps, start_bpm=start_bpm))
+    typer.echo(write_beats(song, output, fps=fps, start_bpm=start_bpm, force=force))
 
 
 @music_app.command("generate")
@@ -207,11 +225,12 @@ def music_generate_cmd(
     style: Annotated[str, typer.Option("--style", help="pop, edm, house, hiphop, funk, rock or ballad.")] = "pop",
     bpm: Annotated[float | None, typer.Option("--bpm", help="Tempo (default: drawn from the style).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same song.")] = 0,
+    force: Force = False,
 ) -> None:
     """Generate a song (drums, bass, chords, lead; intro, verses, choruses) with its beats and sections."""
     from choreocam.cli.music import write_generated_song
 
-    typer.echo(write_generated_song(output, seconds=seconds, style=style, bpm=bpm, seed=seed))
+    typer.echo(write_generated_song(output, seconds=seconds, style=style, bpm=bpm, seed=seed, force=force))
 
 
 @genre_app.command("train")
@@ -281,7 +300,7 @@ def film_cmd(
     ] = None,
     size: Annotated[str, typer.Option("--size", help="Preview panel size (two panels side by side).")] = "640x360",
     render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
+    force: Force = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
     dance_model: Annotated[Path | None, typer.Option("--dance-model", help="Generate the dance with a "
                                                      "`train dance` run (EnchantDance or EDGE).")] = None,
@@ -319,7 +338,7 @@ def demo_cmd(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the song, the dance and the camera.")] = 0,
     size: Annotated[str, typer.Option("--size", help="Preview panel size.")] = "640x360",
     render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
+    force: Force = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
 ) -> None:
     """No input at all: generate a song (song.wav), a dance to it and its camera, then film it (see `film`)."""
@@ -357,13 +376,14 @@ def camera_generate_cmd(
     shot_mix: Annotated[
         str | None, typer.Option("--shot-mix", help="Relative weights, e.g. long=1,full=3,medium=2,closeup=1,face=0.")
     ] = None,
+    force: Force = False,
 ) -> None:
     """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing)."""
     from choreocam.cli.film import camera_generate
 
     typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
                                seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
-                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2))
+                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."
@@ -388,13 +408,14 @@ def render_cmd(
     style: Annotated[str, typer.Option("--style", help="mesh (the model) or skeleton (capsules on joints).")] = "mesh",
     msaa: Annotated[int, typer.Option("--msaa", help="Anti-aliasing samples (0: off, about twice as fast).")] = 4,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    force: Force = False,
 ) -> None:
     """Render a preview video of a dance through its camera, with the music: H.264 MP4 at the motion's fps."""
     from choreocam.cli.render import render
 
     typer.echo(render(motion, output, model=model, camera=camera, music=music, music_offset=music_offset, view=view,
                       size=size, start=start, duration=duration, style=style, samples=msaa,
-                      show_progress=not quiet))
+                      show_progress=not quiet, force=force))
 
 
 @app.command("storyboard")
@@ -413,12 +434,13 @@ def storyboard_cmd(
     duration: Annotated[float | None, typer.Option("--duration", help="Seconds to show (default: all).")] = None,
     style: Annotated[str, typer.Option("--style", help="mesh or skeleton.")] = "mesh",
     columns: Annotated[int, typer.Option("--columns", help="Tiles per row.")] = 4,
+    force: Force = False,
 ) -> None:
     """A PNG contact sheet with the middle frame of every shot (between camera cuts), timestamped."""
     from choreocam.cli.render import storyboard
 
     typer.echo(storyboard(motion, output, model=model, camera=camera, view=view, size=size, start=start,
-                          duration=duration, style=style, columns=columns))
+                          duration=duration, style=style, columns=columns, force=force))
 
 
 @dcm_app.command("build")
@@ -496,12 +518,13 @@ def eval_camera_cmd(
                                                     "generate every piece of the --gt split, then score.")] = None,
     steps: Annotated[int, typer.Option("--steps", help="DDIM steps (with --checkpoint).")] = 50,
     seed: Annotated[int, typer.Option("--seed", help="Sampling seed (with --checkpoint).")] = 0,
+    force: Force = False,
 ) -> None:
     """DanceCamera3D's metrics (FID_k, FID_s, Dist_k, Dist_s, DMR, LCD, plus extras), GT row first."""
     from choreocam.cli.evaluate import eval_camera
 
     typer.echo(eval_camera(list(pred or []), gt, out=output, runs=list(run or []), vmd_mode=vmd_mode, plots=plots,
-                           checkpoint=checkpoint, steps=steps, seed=seed))
+                           checkpoint=checkpoint, steps=steps, seed=seed, force=force))
 
 
 @eval_app.command("dance")
@@ -518,12 +541,13 @@ def eval_dance_cmd(
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Folder for metrics.json/.md and plots.")]
     = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the plots.")] = True,
+    force: Force = False,
 ) -> None:
     """Dance metrics (FID_k, FID_g, Div_k, Div_g, BAS, PFC, plus extras) under a named protocol."""
     from choreocam.cli.evaluate import eval_dance
 
     typer.echo(eval_dance(list(pred or []), gt, protocol=protocol, out=output, music=music, beats=beats,
-                          plots=plots))
+                          plots=plots, force=force))
 
 
 @train_app.command("camera")
@@ -624,12 +648,14 @@ def dance_generate_cmd(
     = None,
     model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD to retarget a .vmd onto.")] = None,
     legs: Annotated[str, typer.Option("--legs", help="fk or ik (.vmd).")] = "fk",
+    force: Force = False,
 ) -> None:
     """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""
     from choreocam.cli.dance import dance_generate
 
     typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
-                              seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs))
+                              seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs,
+                              force=force))
 
 
 def _one_line(message: str) -> str:
@@ -640,11 +666,34 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"choreocam: warning: {_one_line(str(message))}", file=sys.stderr)
 
 
+class _Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so that cleanup (temporary files, staging folders) runs."""
+
+
+def _on_sigterm(signum, frame) -> None:  # noqa: ANN001
+    raise _Terminated
+
+
+def _os_error_line(exc: OSError) -> str:
+    where = exc.filename if getattr(exc, "filename", None) else None
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return f"{where}: {why}" if where else why
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 ok, 2 bad input or usage, 130 interrupted)."""
+    """Run the command line; returns the exit code (0 ok, 2 bad input or usage, 130 interrupted, 143 terminated).
+
+    Every failure is one line on stderr: choreocam's own errors, a system error (``OSError``: the file and the
+    system's reason), running out of memory; Ctrl-C prints ``interrupted``, SIGTERM ``terminated``.
+    """
+    import signal
+
     args = list(sys.argv[1:] if argv is None else argv)
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
+    old_term = None
+    if _in_main_thread():
+        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = app(args=args, prog_name="choreocam", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0
@@ -662,8 +711,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (typer.Abort, KeyboardInterrupt):
         print("choreocam: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("choreocam: terminated", file=sys.stderr)
+        return 143
+    except MemoryError:
+        print("choreocam: error: out of memory (try a shorter input, a smaller --size or fewer frames)",
+              file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"choreocam: error: {_one_line(_os_error_line(exc))}", file=sys.stderr)
+        return 2
     finally:
         warnings.showwarning = old_show
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _in_main_thread() -> bool:
+    """Whether this is the main thread (signal handlers can only be set there)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from choreocam.core.errors import FormatError, UsageError
-from choreocam.core.paths import atomic_write, atomic_write_text, ensure_distinct, require_file
+from choreocam.core.paths import atomic_write, atomic_write_text, check_output, require_file
 
 
 def tempo_prior(song: Path) -> float | None:
@@ -30,7 +30,8 @@ def tempo_prior(song: Path) -> float | None:
 
 
 def write_features(
-    song: Path, output: Path, *, kind: str, fps: float, start_bpm: float | None, jukebox_weights: Path | None = None
+    song: Path, output: Path, *, kind: str, fps: float, start_bpm: float | None, jukebox_weights: Path | None = None,
+    force: bool = False,
 ) -> str:
     """Compute ``kind`` features of ``song`` at ``fps`` and save them as a float32 ``(frames, dims)`` .npy.
 
@@ -50,7 +51,7 @@ def write_features(
         raise UsageError(f"{output}: the output must be a .npy file")
     check_kind(kind)
     require_file(song, what="song")
-    ensure_distinct(output, song)
+    check_output(output, force=force, inputs=[song])
     prior = start_bpm
     if prior is None and kind == "fact35":
         prior = tempo_prior(song)
@@ -69,7 +70,8 @@ def write_features(
             f"({len(y) / sr:.2f} s of {song.name}, tempo prior {bpm:g} BPM)")
 
 
-def write_beats(song: Path, output: Path | None, *, fps: float, start_bpm: float | None = None) -> str:
+def write_beats(song: Path, output: Path | None, *, fps: float, start_bpm: float | None = None,
+                force: bool = False) -> str:
     """Track the beats of ``song`` at ``fps``; write them as JSON, or return the JSON text.
 
     The JSON object is ``{"fps", "tempo", "beats": [...], "downbeats": [...], "n_frames"}`` with beat
@@ -92,7 +94,7 @@ def write_beats(song: Path, output: Path | None, *, fps: float, start_bpm: float
         if output.suffix.lower() != ".json":
             raise UsageError(f"{output}: the output must be a .json file")
         require_file(song, what="song")
-        ensure_distinct(output, song)
+        check_output(output, force=force, inputs=[song])
     prior = tempo_prior(Path(song)) if start_bpm is None else start_bpm
     sr = feature_rate(fps)
     y, sr = load_audio(song, sr=sr, min_duration=1.0 / fps)
@@ -111,15 +113,18 @@ def write_beats(song: Path, output: Path | None, *, fps: float, start_bpm: float
             f"tempo {info.tempo:.1f} BPM over {info.n_frames} frames at {fps:g} fps")
 
 
-def write_generated_song(output: Path, *, seconds: float, style: str, bpm: float | None, seed: int) -> str:
+def write_generated_song(output: Path, *, seconds: float, style: str, bpm: float | None, seed: int,
+                         force: bool = False) -> str:
     """``choreocam music generate``: a procedural song as WAV plus its ground truth (beats, sections) as JSON."""
     from choreocam.synth.music import generate_song, song_metadata, write_song
 
     if output.suffix.lower() != ".wav":
         raise UsageError(f"{output}: the song is written as a .wav file")
+    sidecar = output.with_suffix(".json")
+    for path in (output, sidecar):
+        check_output(path, force=force)
     song = generate_song(duration_s=seconds, seed=seed, style=style, bpm=bpm)
     meta = song_metadata(song)
-    sidecar = output.with_suffix(".json")
     write_song(song, output)
     atomic_write_text(sidecar, json.dumps(meta, indent=1) + "\n")
     sections = ", ".join(s["name"] for s in meta["sections"])

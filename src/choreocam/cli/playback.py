@@ -7,19 +7,23 @@ from pathlib import Path
 import numpy as np
 
 from choreocam.core.errors import UsageError
-from choreocam.core.paths import atomic_write, ensure_distinct
+from choreocam.core.paths import atomic_write, check_output
 
 _MODES = ("mmd", "dcm")
 
 
-def _save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def _npz_output(path: Path) -> None:
     if path.suffix.lower() != ".npz":
         raise UsageError(f"{path}: the output must be a .npz file")
+
+
+def _save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    _npz_output(path)
     atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 def write_camera_samples(
-    file: Path, output: Path, *, fps: float, interpolation: str, convention: str | None
+    file: Path, output: Path, *, fps: float, interpolation: str, convention: str | None, force: bool = False
 ) -> str:
     from choreocam.convert.mmd_playback import sample_camera_track
     from choreocam.formats.vmd import read_vmd
@@ -27,7 +31,8 @@ def write_camera_samples(
     for name, value in (("--interpolation", interpolation), ("--convention", convention or interpolation)):
         if value not in _MODES:
             raise UsageError(f"{name} must be mmd or dcm, got {value!r}")
-    ensure_distinct(output, file)
+    _npz_output(output)
+    check_output(output, force=force, inputs=[file])
     track = sample_camera_track(read_vmd(file), fps=fps, mode=interpolation, convention=convention)
     s, pose = track.samples, track.pose
     _save_npz(output, {
@@ -38,14 +43,15 @@ def write_camera_samples(
     return f"wrote {output}: {len(s.times)} frames at {s.fps:g} fps ({interpolation} interpolation)"
 
 
-def write_baked_motion(motion: Path, output: Path, *, model: Path | None, fps: float) -> str:
+def write_baked_motion(motion: Path, output: Path, *, model: Path | None, fps: float, force: bool = False) -> str:
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
     from choreocam.formats.model import read_model
     from choreocam.formats.vmd import read_vmd
     from choreocam.geometry.skeletons import DCM_JOINTS
 
-    ensure_distinct(output, motion, *([model] if model is not None else []))
+    _npz_output(output)
+    check_output(output, force=force, inputs=[motion, model])
     vmd = read_vmd(motion)
     mmd_model = read_model(model) if model is not None else build_mannequin()
     baked = bake_motion(mmd_model, vmd, fps=fps)

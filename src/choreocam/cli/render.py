@@ -11,6 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from choreocam.core.errors import UsageError
+from choreocam.core.limits import MAX_VMD_FRAME
+from choreocam.core.paths import require_file
 
 __all__ = ["progress_bar", "render", "storyboard"]
 
@@ -37,8 +39,9 @@ def progress_bar(description: str, *, enabled: bool = True) -> Iterator[Callable
 def _music(music: Path | None, offset_frames: float, fps: float):  # noqa: ANN202 - AudioTrack
     from choreocam.render.video import AudioTrack
 
-    if not math.isfinite(offset_frames):
-        raise UsageError(f"--music-offset must be a number of frames, got {offset_frames!r}")
+    if not math.isfinite(offset_frames) or abs(offset_frames) > MAX_VMD_FRAME:
+        raise UsageError(f"--music-offset must be a number of frames within ±{MAX_VMD_FRAME} (10 hours), got "
+                         f"{offset_frames!r}")
     if music is None:
         if offset_frames:
             raise UsageError("--music-offset needs --music")
@@ -72,14 +75,19 @@ def render(
     style: str = "mesh",
     samples: int = 4,
     show_progress: bool = True,
+    force: bool = False,
 ) -> str:
     """Render a preview MP4; returns the summary line."""
+    from choreocam.core.paths import check_output
     from choreocam.render.preview import load_camera, load_dancer, render_preview
 
     options = _options(size, view, start, duration, style, samples)
     if output.suffix.lower() != ".mp4":
         raise UsageError(f"{output}: the output must be an .mp4 file")
     inputs = tuple(p for p in (motion, model, camera, music) if p is not None)
+    check_output(output, force=force, inputs=inputs)
+    for p in inputs:
+        require_file(p, what="input")
     dancer = load_dancer(motion, model=model, style=style)
     shot = load_camera(camera, fps=dancer.fps) if camera is not None else None
     track = _music(music, music_offset, dancer.fps)
@@ -103,14 +111,19 @@ def storyboard(
     duration: float | None = None,
     style: str = "mesh",
     columns: int = 4,
+    force: bool = False,
 ) -> str:
     """Write a storyboard PNG; returns the summary line."""
+    from choreocam.core.paths import check_output
     from choreocam.render.preview import load_camera, load_dancer, render_storyboard
 
     options = _options(size, view, start, duration, style)
     if output.suffix.lower() != ".png":
         raise UsageError(f"{output}: the storyboard must be a .png file")
     inputs = tuple(p for p in (motion, model, camera) if p is not None)
+    check_output(output, force=force, inputs=inputs)
+    for p in inputs:
+        require_file(p, what="input")
     dancer = load_dancer(motion, model=model, style=style)
     shot = load_camera(camera, fps=dancer.fps) if camera is not None else None
     result = render_storyboard(dancer, output, shot=shot, options=options, columns=columns, inputs=inputs)

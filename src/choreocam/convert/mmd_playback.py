@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from choreocam.core.errors import ConfigError, FormatError
+from choreocam.core.limits import check_fps, check_memory, check_vmd_frame
 from choreocam.formats.binary import MMD_ENCODING
 from choreocam.formats.mmd_model import MmdModel
 from choreocam.formats.vmd import VmdMotion, bone_curves, camera_curves
@@ -77,6 +78,8 @@ __all__ = [
 ]
 
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
+#: Peak bytes :func:`bake_motion` holds per bone and output frame (samples, IK state, float64 and float32 matrices).
+_BYTES_PER_BONE_FRAME = 720
 _IK_DONE_SQ = 1.0e-8  # squared distance at which an IK chain counts as solved (babylon-mmd's threshold)
 # A link stops turning when the effector and the goal are this close to parallel as seen from it
 # (|sin|² of the angle). babylon-mmd uses 1e-8, which stalls CCD about 1e-3 units short of a
@@ -164,8 +167,13 @@ def sample_camera_track(
     motion: VmdMotion, *, fps: float = MMD_FPS, mode: str = "mmd", convention: str | None = None
 ) -> CameraTrack:
     """Sample a camera motion and compute its pose; ``convention`` defaults to the mode's own."""
+    source = motion.source or "the motion"
     if len(motion.cameras) == 0:
-        raise FormatError("the motion has no camera keys (is it a camera VMD?)")
+        raise FormatError(f"{source}: the motion has no camera keys (is it a camera VMD?)")
+    check_fps(fps)
+    check_vmd_frame(int(motion.cameras["frame"].max()), source=source)
+    n = frame_count(int(motion.cameras["frame"].max()), fps)
+    check_memory(n * 400.0, what=f"{source}: sampling {n} camera frames")
     samples = sample_camera(camera_keys(motion), fps=fps, mode=mode)  # type: ignore[arg-type]
     pose = mmd_camera_pose(samples.distance, samples.target, samples.rotation,
                            convention=(convention or mode))  # type: ignore[arg-type]
@@ -586,13 +594,20 @@ def bake_motion(
         FormatError: the model's skeleton is inconsistent (bad parents, cycles, IK outside it).
         ConfigError: bad ``fps`` or ``n_frames``.
     """
+    source = motion.source or "the motion"
+    check_fps(fps)
+    if len(motion.bones):
+        check_vmd_frame(int(motion.bones["frame"].max()), source=source)
     sk = _Skeleton(model)
     keys, unmatched = bone_keys_for_model(motion, sk.names)
     if n_frames is None:
         last = int(keys.frame[keys.bone >= 0].max()) if (keys.bone >= 0).any() else 0
         n_frames = frame_count(last, fps)
-    if n_frames < 0:
-        raise ConfigError(f"n_frames must be >= 0, got {n_frames}")
+    if isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 0:
+        raise ConfigError(f"n_frames must be a whole number >= 0, got {n_frames!r}")
+    n_frames = int(n_frames)
+    # the working set: sampled keys, IK state and the float64 world matrices before the float32 copies
+    check_memory(n_frames * sk.n * _BYTES_PER_BONE_FRAME, what=f"{source}: playing {n_frames} frames × {sk.n} bones")
     samples = sample_bones(keys, sk.n, fps=fps, n_frames=n_frames)
     anim_q = np.ascontiguousarray(np.swapaxes(_project_fixed_axes(samples.rotation, sk), 0, 1))
     state = _State(sk, anim_q, np.ascontiguousarray(np.swapaxes(samples.translation, 0, 1)))

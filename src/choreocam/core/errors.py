@@ -13,6 +13,7 @@ __all__ = [
     "FormatError",
     "MissingDependencyError",
     "UsageError",
+    "WriteError",
 ]
 
 
@@ -38,3 +39,13 @@ class UsageError(ChoreocamError, ValueError):
 
 class MissingDependencyError(ChoreocamError, ImportError):
     """An optional dependency is needed for this operation; the message says what to install."""
+
+
+class WriteError(ChoreocamError, OSError):
+    """An output could not be written (folder not writable, disk full, file size limit, ...).
+
+    The message names the output file and the system's reason; nothing is left half-written.
+    """
+
+    def __str__(self) -> str:  # OSError's own __str__ would prefix an errno
+        return str(self.args[0]) if self.args else ""

@@ -39,6 +39,7 @@ to (1, 1)):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -158,6 +159,7 @@ class VmdMotion:
         sections: how many section counts the file holds (1..6). Writing emits at least this many,
             more if a later section has keys.
         trailing: bytes after the last section, written back unchanged.
+        source: the file it was read from ("" when built in memory): named in playback errors, never written.
     """
 
     signature: bytes
@@ -170,6 +172,7 @@ class VmdMotion:
     ik: list[VmdIkKey] = field(default_factory=list)
     sections: int = 6
     trailing: bytes = b""
+    source: str = field(default="", compare=False, repr=False)
 
     # -- construction ----------------------------------------------------------------------------
     @classmethod
@@ -228,15 +231,55 @@ class VmdMotion:
 
 
 # -- reading -------------------------------------------------------------------------------------
+_VMD_PREFIX = b"Vocaloid Motion Data "  # shared by both signatures
+#: (test on the file's first bytes, description) of files that end up where a VMD or a model is expected.
+_KNOWN_STARTS: tuple[tuple[Callable[[bytes], bool], str], ...] = (
+    (lambda h: h.startswith(_VMD_PREFIX), "a VMD motion"),
+    (lambda h: h.startswith(b"Pmd"), "a PMD model"),
+    (lambda h: h.startswith(b"PMX "), "a PMX model"),
+    (lambda h: h.lstrip(b"\xef\xbb\xbf \t\r\n")[:9].upper() == b"HIERARCHY", "a BVH file"),
+    (lambda h: h.lstrip(b"\xef\xbb\xbf \t\r\n")[:1] in (b"{", b"["), "a JSON file"),
+    (lambda h: h[:4] == b"RIFF" and h[8:12] == b"WAVE", "a WAV file"),
+    (lambda h: h[:3] == b"ID3" or h[:2] in (b"\xff\xfb", b"\xff\xf3", b"\xff\xf2"), "an MP3 file"),
+    (lambda h: h[:4] == b"OggS", "an Ogg file"),
+    (lambda h: h[:4] == b"fLaC", "a FLAC file"),
+    (lambda h: h[4:8] == b"ftyp", "an MP4/MOV file"),
+    (lambda h: h[:8] == b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (lambda h: h[:3] == b"\xff\xd8\xff", "a JPEG image"),
+    (lambda h: h[:4] == b"PK\x03\x04", "a ZIP archive (.zip, .npz)"),
+    (lambda h: h[:6] == b"\x93NUMPY", "a NumPy .npy file"),
+    (lambda h: h[:1] == b"\x80" and h[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"), "a Python pickle"),
+    (lambda h: h[:2] == b"\x1f\x8b", "a gzip file"),
+)
+
+
+def _looks_like(head: bytes) -> str:
+    """What a file starting with ``head`` (its first 30 or so bytes) appears to be, as a clause; '' if unknown."""
+    for test, kind in _KNOWN_STARTS:
+        if test(head):
+            return f"the file looks like {kind}"
+    if head and all(32 <= b < 127 or b in (9, 10, 13) for b in head):
+        return "the file looks like text"
+    return ""
+
+
+def _excerpt(head: bytes, limit: int = 16) -> str:
+    """A short printable excerpt of a file's first bytes: up to the first NUL or line break, at most ``limit``."""
+    line = head.replace(b"\r", b"\n").lstrip(b"\n").split(b"\n", 1)[0]
+    cut = line.split(b"\x00", 1)[0] or line[:8]  # binary from byte 0: its first bytes, escaped
+    shown = repr(cut[:limit])
+    return shown + "..." if len(cut) > limit else shown
+
+
 def _version_of(signature: bytes, *, path: str) -> int:
     if signature.startswith(VMD_V2_SIGNATURE):
         return 2
     if signature.startswith(VMD_V1_SIGNATURE):
         return 1
-    shown = signature[:30].split(b"\x00", 1)[0]
+    looks = _looks_like(signature)
     raise FormatError(
-        f"{path}: header at byte 0: signature {shown!r} is not a VMD signature "
-        f"({VMD_V1_SIGNATURE.decode()!r} or {VMD_V2_SIGNATURE.decode()!r} expected)"
+        f"{path}: header at byte 0: signature {_excerpt(signature)} is not a VMD signature "
+        f"({VMD_V1_SIGNATURE.decode()!r} or {VMD_V2_SIGNATURE.decode()!r} expected)" + (f"; {looks}" if looks else "")
     )
 
 
@@ -254,8 +297,11 @@ def parse_vmd(data: bytes | bytearray | memoryview, *, path: str = "<bytes>") ->
     if r.size == 0:
         raise r.error("the file is empty (a VMD file starts with a 30-byte signature)")
     r.at("header")
+    head = bytes(r.data[:SIGNATURE_SIZE])
+    if not _VMD_PREFIX.startswith(head[: len(_VMD_PREFIX)]):
+        _version_of(head, path=path)  # not a VMD at all, whatever its length: say what it looks like
     r.need(SIGNATURE_SIZE, "signature")
-    version = _version_of(r.data[:SIGNATURE_SIZE], path=path)
+    version = _version_of(head, path=path)
     signature = r.take(SIGNATURE_SIZE, "signature")
     model_name_raw = r.take(10 * version, f"v{version} model name")
 
@@ -279,7 +325,7 @@ def parse_vmd(data: bytes | bytearray | memoryview, *, path: str = "<bytes>") ->
         raise r.error("the file ends after the header; a VMD file holds at least the bone key count")
     trailing = r.take(r.remaining, "trailing bytes")
     return VmdMotion(signature=signature, model_name_raw=model_name_raw, ik=ik, sections=sections, trailing=trailing,
-                     **arrays)
+                     source=path or "", **arrays)
 
 
 def _read_ik(r: BinaryReader, count: int) -> list[VmdIkKey]:

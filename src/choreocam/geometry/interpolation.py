@@ -27,7 +27,6 @@ Conventions:
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from dataclasses import dataclass
 from typing import Literal
@@ -35,6 +34,7 @@ from typing import Literal
 import numpy as np
 
 from choreocam.core.errors import ConfigError
+from choreocam.core.limits import check_fps, check_vmd_frame
 from choreocam.geometry.rotations import quaternion_slerp
 
 __all__ = [
@@ -57,8 +57,13 @@ _BISECTION_STEPS = 32  # 2**-32 in s: |Bx(s) - x| < 1e-9
 
 
 def frame_count(last_frame: float, fps: float = MMD_FPS) -> int:
-    """Output frames needed to cover VMD frames 0..``last_frame`` at ``fps``: ⌊last·fps/30⌋ + 1."""
+    """Output frames needed to cover VMD frames 0..``last_frame`` at ``fps``: ⌊last·fps/30⌋ + 1.
+
+    Raises:
+        ConfigError: bad ``fps``, or ``last_frame`` past :data:`choreocam.core.limits.MAX_VMD_FRAME` (10 hours).
+    """
     _check_fps(fps)
+    check_vmd_frame(last_frame, source="the motion")
     return int(math.floor(last_frame * fps / MMD_FPS + 1e-9)) + 1
 
 
@@ -69,8 +74,7 @@ def sample_times(n_frames: int, fps: float = MMD_FPS) -> np.ndarray:
 
 
 def _check_fps(fps: float) -> None:
-    if isinstance(fps, bool) or not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0):
-        raise ConfigError(f"fps must be a positive number, got {fps!r}")
+    check_fps(fps)
 
 
 def _bezier_x(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
@@ -342,6 +346,7 @@ def sample_camera(
         raise ConfigError(f"interpolation mode must be 'mmd' or 'dcm', got {mode!r}")
     _check_fps(fps)
     frames_all = np.asarray(keys.frame, dtype=np.int64)
+    check_vmd_frame(int(frames_all.max()), source="the camera motion")
     sel = _unique_last(np.zeros(n_keys, np.int64), frames_all)
     if len(sel) < n_keys:
         warnings.warn(f"{n_keys - len(sel)} camera keys share a frame with a later key; the later one is used",

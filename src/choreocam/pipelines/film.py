@@ -19,15 +19,16 @@ import json
 import math
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from choreocam.core.errors import ConfigError, UsageError
-from choreocam.core.paths import PathLike, atomic_write_text, require_file
+from choreocam.core.errors import ConfigError
+from choreocam.core.limits import check_frame_offset, check_vmd_frame
+from choreocam.core.paths import PathLike, StagedFolder, atomic_write_text, check_output_folder, require_file
 
 __all__ = [
     "FILM_OUTPUTS",
@@ -35,6 +36,7 @@ __all__ = [
     "FilmResult",
     "SongAnalysis",
     "analyse_song",
+    "check_film_outputs",
     "direct_song",
     "film",
     "phrase_sections",
@@ -72,8 +74,7 @@ class FilmOptions:
     force: bool = False
 
     def __post_init__(self) -> None:
-        if isinstance(self.music_offset, bool) or int(self.music_offset) != self.music_offset:
-            raise ConfigError(f"music offset must be a whole number of frames, got {self.music_offset!r}")
+        check_frame_offset(self.music_offset)
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
 
@@ -120,6 +121,9 @@ def analyse_song(song: PathLike, *, offset: int = 0, n_frames: int | None = None
     from choreocam.audio.structure import music_structure, offset_beats
 
     path = require_file(song, what="song")
+    offset = check_frame_offset(offset)
+    if n_frames is not None:
+        check_vmd_frame(int(n_frames) - 1, source=str(path))
     y, sr = load_audio(path, sr=feature_rate(FPS), min_duration=1.0 / FPS)  # the beat tracker's own rate
     duration = len(y) / sr
     info = track_beats(y, sr=sr, fps=FPS)
@@ -205,14 +209,25 @@ class _Stages:
         self.seconds[self._name] = round(time.perf_counter() - self._t0, 3)
 
 
-def _check_outputs(out_dir: Path, names: list[str], force: bool, inputs: list[Path]) -> None:
-    existing = [n for n in names if (out_dir / n).exists()]
-    if existing and not force:
-        raise UsageError(f"{out_dir}: {', '.join(existing)} already exist; use --force to overwrite them")
-    resolved = {p.resolve() for p in inputs}
-    for n in names:
-        if (out_dir / n).resolve() in resolved:
-            raise UsageError(f"{out_dir / n}: output would overwrite the input file; choose another output folder")
+def film_output_names(*, model_given: bool, render: bool, song: bool = False) -> list[str]:
+    """The files :func:`film` (``song``: :func:`demo`) writes for these options, in writing order."""
+    names = [n for n in FILM_OUTPUTS if n != "model.pmx" or not model_given]
+    if not render:
+        names = [n for n in names if n not in ("preview.mp4", "storyboard.png")]
+    return (["song.wav"] if song else []) + names
+
+
+def check_film_outputs(out_dir: PathLike, *, model_given: bool, render: bool, force: bool,
+                       inputs: Iterable[PathLike | None] = (), song: bool = False) -> Path:
+    """Check the output folder of :func:`film` / :func:`demo` before any work (see
+    :func:`choreocam.core.paths.check_output_folder`: the folder may be new, its parent must exist).
+
+    Raises:
+        UsageError: an output exists (without ``force``) or is an input; the path is a file; no parent folder.
+        WriteError: the folder cannot be written into.
+    """
+    return check_output_folder(out_dir, names=film_output_names(model_given=model_given, render=render, song=song),
+                               force=force, inputs=inputs)
 
 
 def film(
@@ -245,6 +260,25 @@ def film(
         UsageError: outputs exist (without ``force``) or would overwrite an input.
         ChoreocamError: unreadable inputs, bad options; no output is left half-written.
     """
+    out = Path(out_dir)
+    song_path = require_file(song, what="song")
+    inputs = [song_path] + [require_file(p, what=w) for p, w in ((dance, "dance"), (model, "model")) if p is not None]
+    check_film_outputs(out, model_given=model is not None, render=options.render, force=options.force,
+                       inputs=inputs)
+    with StagedFolder(out, replaces=FILM_OUTPUTS) as staged:
+        report = _film_into(staged.dir, song_path, dance=dance, model=model, options=options, progress=progress,
+                            extra_report=extra_report, camera_fn=camera_fn, camera_name=camera_name,
+                            inputs=inputs)
+    files = {name: out / name for name in report["files"]}
+    return FilmResult(out_dir=out, files=files, report=report)
+
+
+def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: PathLike | None,
+               options: FilmOptions, progress: Progress | None, extra_report: dict[str, Any] | None,
+               camera_fn: Callable[[np.ndarray, SongAnalysis], Any] | None, camera_name: str,
+               inputs: list[Path], song_name: str | None = None) -> dict[str, Any]:
+    """The work of :func:`film`, writing into the staging folder ``stage``; returns the report (its ``files``:
+    the names written, ``report.json`` included)."""
     from choreocam.convert.bvh_export import baked_to_bvh
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
@@ -254,16 +288,7 @@ def film(
     from choreocam.formats.pmx import write_pmx
     from choreocam.formats.vmd import read_vmd, write_vmd
 
-    out = Path(out_dir)
-    song_path = require_file(song, what="song")
-    inputs = [song_path] + [require_file(p, what=w) for p, w in ((dance, "dance"), (model, "model")) if p is not None]
-    names = [n for n in FILM_OUTPUTS if n != "model.pmx" or model is None]
-    if not options.render:
-        names = [n for n in names if n not in ("preview.mp4", "storyboard.png")]
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"{out}: not a folder")
-    _check_outputs(out, names, options.force, inputs)
-    out.mkdir(parents=True, exist_ok=True)
+    out = stage
     stages = _Stages(progress)
     files: dict[str, Path] = {}
 
@@ -313,9 +338,7 @@ def film(
     write_vmd(camera_motion, files["camera.vmd"])
     files["dance.vmd"] = out / "dance.vmd"
     if dance is not None:
-        tmp = out / ".dance.vmd.part"
-        shutil.copyfile(dance, tmp)
-        tmp.replace(files["dance.vmd"])
+        shutil.copyfile(dance, files["dance.vmd"])  # into the staging folder: the umask's mode, as open() gives
     else:
         write_vmd(vmd, files["dance.vmd"])
     files["dance.bvh"] = out / "dance.bvh"
@@ -348,7 +371,7 @@ def film(
 
     stats = shot_statistics(camera, joints=joints, fps=FPS)
     report = {
-        "song": {"file": str(song_path), "seconds": round(analysis.duration, 3),
+        "song": {"file": song_name or str(song_path), "seconds": round(analysis.duration, 3),
                  "tempo_bpm": round(analysis.beats.tempo, 2),
                  "music_offset_frames": analysis.offset, "beats": int(analysis.beats.beat_frames.size),
                  "phrases": int(analysis.phrase_frames.size)},
@@ -370,7 +393,7 @@ def film(
     }
     files["report.json"] = out / "report.json"
     atomic_write_text(files["report.json"], json.dumps(_jsonable(report), indent=2, ensure_ascii=False) + "\n")
-    return FilmResult(out_dir=out, files=files, report=report)
+    return report
 
 
 def _jsonable(x: Any) -> Any:
@@ -404,19 +427,19 @@ def demo(
     from choreocam.synth.music import generate_song, song_metadata, write_song
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"{out}: not a folder")
-    _check_outputs(out, ["song.wav", *FILM_OUTPUTS], options.force, [])
-    out.mkdir(parents=True, exist_ok=True)
+    check_film_outputs(out, model_given=False, render=options.render, force=options.force, song=True)
     if progress is not None:
         progress("song", 0, 0)
     t0 = time.perf_counter()
     song = generate_song(duration_s=float(seconds), seed=int(options.seed), style=style, bpm=bpm)
-    write_song(song, out / "song.wav")
     made = round(time.perf_counter() - t0, 3)
     meta = song_metadata(song)
     summary = {k: meta[k] for k in ("style", "bpm", "key", "duration_s", "sections") if k in meta}
-    result = film(out / "song.wav", out, options=options, progress=progress,
-                  extra_report={"generated_song": {**summary, "seconds_to_generate": made}})
-    result.files = {"song.wav": out / "song.wav", **result.files}
-    return result
+    with StagedFolder(out, replaces=("song.wav", *FILM_OUTPUTS)) as staged:
+        write_song(song, staged.dir / "song.wav")
+        report = _film_into(staged.dir, staged.dir / "song.wav", dance=None, model=None, options=options,
+                            progress=progress, camera_fn=None, camera_name="classic", inputs=[],
+                            extra_report={"generated_song": {**summary, "seconds_to_generate": made}},
+                            song_name=str(out / "song.wav"))
+    files = {"song.wav": out / "song.wav", **{name: out / name for name in report["files"]}}
+    return FilmResult(out_dir=out, files=files, report=report)

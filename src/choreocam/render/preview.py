@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from choreocam.core.errors import ConfigError, FormatError
+from choreocam.core.limits import check_seconds
 from choreocam.core.paths import PathLike, ensure_distinct, require_file
 from choreocam.geometry.camera import CameraPose
 from choreocam.geometry.interpolation import MMD_FPS
@@ -114,10 +115,9 @@ class RenderOptions:
             raise ConfigError(f"view must be one of {', '.join(VIEWS)}, got {self.view!r}")
         if self.style not in STYLES:
             raise ConfigError(f"style must be one of {', '.join(STYLES)}, got {self.style!r}")
-        if not (math.isfinite(self.start) and self.start >= 0):
-            raise ConfigError(f"start must be a time >= 0 s, got {self.start!r}")
-        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"duration must be > 0 s, got {self.duration!r}")
+        check_seconds(self.start, name="start", allow_zero=True)
+        if self.duration is not None:
+            check_seconds(self.duration, name="duration")
 
     @property
     def aspect(self) -> float:

@@ -13,8 +13,9 @@ into the song, a negative one delays it with silence. The audio is cut at the vi
 from __future__ import annotations
 
 import math
-import os
+import signal
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ import numpy as np
 
 from choreocam.audio.io import find_ffmpeg
 from choreocam.core.errors import ChoreocamError, ConfigError
-from choreocam.core.paths import PathLike, ensure_distinct, require_file
+from choreocam.core.paths import PathLike, commit_temp, ensure_distinct, require_file, temp_beside
 
 __all__ = ["AudioTrack", "VideoWriter", "audio_alignment"]
 
@@ -40,6 +41,25 @@ def audio_alignment(start: float, offset: float) -> tuple[float, float]:
     """(seconds to skip into the song, seconds of silence before it) for a video starting at motion time ``start``."""
     lag = float(start) - float(offset)
     return (lag, 0.0) if lag >= 0 else (0.0, -lag)
+
+
+def _die_with_parent():  # noqa: ANN202 - a preexec_fn or None
+    """Linux: a ``preexec_fn`` that has the kernel kill ffmpeg when choreocam dies (even by SIGKILL), so no
+    orphaned encoder goes on writing; ``None`` elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+
+    return preexec
 
 
 class VideoWriter:
@@ -106,13 +126,10 @@ class VideoWriter:
     def open(self, n_frames: int | None = None) -> VideoWriter:
         """Start ffmpeg; ``n_frames`` (when known) cuts the music at the video's length exactly."""
         exe = find_ffmpeg(purpose="writing MP4 video")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".mp4.part", dir=self.path.parent)
-        os.close(fd)
-        self._tmp = Path(name)
+        self._tmp = temp_beside(self.path, suffix=".mp4.part")
         self._log = tempfile.TemporaryFile()
         self._proc = subprocess.Popen(self._command(exe, self._tmp, n_frames), stdin=subprocess.PIPE,
-                                      stdout=subprocess.DEVNULL, stderr=self._log)
+                                      stdout=subprocess.DEVNULL, stderr=self._log, preexec_fn=_die_with_parent())
         return self
 
     def write(self, frame: np.ndarray) -> None:
@@ -164,8 +181,8 @@ class VideoWriter:
             pass
         if self._proc.wait() != 0 or self._tmp is None or self._tmp.stat().st_size == 0:
             self._fail()
-        os.replace(self._tmp, self.path)
-        self._tmp = None
+        tmp, self._tmp = self._tmp, None
+        commit_temp(tmp, self.path)
         self._cleanup()
         return self.path
 
