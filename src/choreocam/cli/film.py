@@ -129,9 +129,10 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
     if camera == "model":
         if camera_checkpoint is None:
             raise UsageError("--camera model needs --camera-checkpoint RUN_DIR (a run of `choreocam train camera`)")
+        learned = _model_camera(camera_checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked first
 
         def camera_fn(joints, analysis):  # noqa: ANN001, ANN202
-            return _model_camera(camera_checkpoint, analysis, joints, seed=seed, steps=steps, gw1=gw1, gw2=gw2)[0]
+            return learned(analysis, joints)[0]
     with stage_progress(enabled=show_progress) as update:
         result = run(song, out_dir, dance=dance, model=model, options=options, progress=update, camera_fn=camera_fn,
                      camera_name="classic" if camera_fn is None else f"model ({camera_checkpoint})")
@@ -150,8 +151,9 @@ def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: 
            + _summary(result)
 
 
-def _model_camera(checkpoint: Path, song, joints, *, seed: int, steps: int, gw1: float, gw2: float):  # noqa: ANN001, ANN202
-    """The learned camera for joints on ``song``'s timeline (features computed for the checkpoint's kind)."""
+def _model_camera(checkpoint: Path, *, seed: int, steps: int, gw1: float, gw2: float):  # noqa: ANN202
+    """Load the learned camera (options and checkpoint checked now, before any other work); returns
+    ``(song, joints) → (camera VMD, camera)`` on ``song``'s timeline (features of the checkpoint's kind)."""
     import numpy as np
 
     from choreocam.audio.features import music_features
@@ -160,16 +162,20 @@ def _model_camera(checkpoint: Path, song, joints, *, seed: int, steps: int, gw1:
     from choreocam.pipelines.film import FPS
     from choreocam.training.camera_task import load_camera_model
 
+    options = CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed)
     net, normalizers, _ = load_camera_model(checkpoint)
-    feats = music_features(song.y, sr=song.sr, fps=FPS, kind=net.config.music_features)
-    aligned = np.zeros((song.n_frames, feats.shape[1]), np.float32)  # the song starts at the music offset
-    src = np.arange(song.n_frames) - song.offset
-    ok = (src >= 0) & (src < feats.shape[0])
-    aligned[ok] = feats[src[ok]]
-    generate = camera_generator(net, normalizers, postprocess=True,
-                                options=CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed))
-    cam = generate(joints, aligned)
-    return camera_to_vmd(cam), cam
+    generate = camera_generator(net, normalizers, postprocess=True, options=options)
+
+    def run(song, joints):  # noqa: ANN001, ANN202
+        feats = music_features(song.y, sr=song.sr, fps=FPS, kind=net.config.music_features)
+        aligned = np.zeros((song.n_frames, feats.shape[1]), np.float32)  # the song starts at the music offset
+        src = np.arange(song.n_frames) - song.offset
+        ok = (src >= 0) & (src < feats.shape[0])
+        aligned[ok] = feats[src[ok]]
+        cam = generate(joints, aligned)
+        return camera_to_vmd(cam), cam
+
+    return run
 
 
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
@@ -177,7 +183,7 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
                     intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
                     steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False) -> str:
     from choreocam.convert.mannequin import build_mannequin
-    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
+    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, warn_unmatched_bones
     from choreocam.core.paths import check_output, require_file
     from choreocam.director import shot_statistics
     from choreocam.formats.model import read_model
@@ -193,16 +199,21 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
     for path, what in ((music, "song"), (motion, "dance"), (model, "model")):
         if path is not None:
             require_file(path, what=what)
+    learned = None
+    if checkpoint is not None or director == "model":
+        if checkpoint is None:
+            raise UsageError("--director model needs --checkpoint RUN_DIR (a run of `choreocam train camera`)")
+        learned = _model_camera(checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked before any work
     vmd = read_vmd(motion)
     if len(vmd.bones) == 0:
         raise UsageError(f"{motion}: not a dance motion (it has no bone keys)")
     mmd_model = read_model(model) if model is not None else build_mannequin()
     song = analyse_song(music, offset=int(music_offset), n_frames=int(vmd.bones["frame"].max()) + 1)
-    joints = dcm_joint_positions(bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames), warn=False)
-    if checkpoint is not None or director == "model":
-        if checkpoint is None:
-            raise UsageError("--director model needs --checkpoint RUN_DIR (a run of `choreocam train camera`)")
-        motion_out, cam = _model_camera(checkpoint, song, joints, seed=seed, steps=steps, gw1=gw1, gw2=gw2)
+    baked = bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames)
+    warn_unmatched_bones(baked, motion)
+    joints = dcm_joint_positions(baked, warn=False)
+    if learned is not None:
+        motion_out, cam = learned(song, joints)
         write_vmd(motion_out, output)
         return (f"wrote {output}: {len(motion_out.cameras)} camera keys, {len(cam.cuts) + 1} shots over "
                 f"{song.n_frames / FPS:.1f} s (learned camera from {checkpoint}, {steps} DDIM steps, "

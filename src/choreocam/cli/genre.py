@@ -49,13 +49,16 @@ def train(
     Raises:
         ChoreocamError: bad folders, options or audio files (one-line messages).
     """
-    from choreocam.models.genre_classifier import genre_classifier_preset
-    from choreocam.training.engine import train_genre_classifier
+    from choreocam.models.genre_classifier import check_pretrained_dir, genre_classifier_preset
 
     data_dir, run_dir = Path(data_dir), Path(run_dir)
     if not data_dir.is_dir():
         raise UsageError(f"{data_dir}: dataset folder does not exist or is not a folder")
     cfg = genre_classifier_preset(preset, backbone=backbone)  # an unknown backbone raises ConfigError there
+    if pretrained_dir is not None:  # before any song is decoded or the trainer is imported
+        check_pretrained_dir(cfg, Path(pretrained_dir))
+    from choreocam.training.engine import train_genre_classifier
+
     result = train_genre_classifier(
         cfg,
         data_dir=data_dir,

@@ -53,6 +53,9 @@ def write_baked_motion(motion: Path, output: Path, *, model: Path | None, fps: f
     _npz_output(output)
     check_output(output, force=force, inputs=[motion, model])
     vmd = read_vmd(motion)
+    if len(vmd.bones) == 0:
+        hint = " (it is a camera VMD: use `choreocam camera sample`)" if len(vmd.cameras) else ""
+        raise UsageError(f"{motion}: not a dance motion: it has no bone keys{hint}")
     mmd_model = read_model(model) if model is not None else build_mannequin()
     baked = bake_motion(mmd_model, vmd, fps=fps)
     dcm = dcm_joint_positions(baked)

@@ -88,6 +88,11 @@ def render(
     check_output(output, force=force, inputs=inputs)
     for p in inputs:
         require_file(p, what="input")
+    if music is not None:
+        from choreocam.audio.io import load_audio
+
+        load_audio(music, sr=None, duration=0.1)  # an unreadable song is named now, not at mux time
+    track = _music(music, music_offset, 30.0)  # the offset's bounds; the track is made again at the motion's fps
     dancer = load_dancer(motion, model=model, style=style)
     shot = load_camera(camera, fps=dancer.fps) if camera is not None else None
     track = _music(music, music_offset, dancer.fps)

@@ -75,6 +75,7 @@ __all__ = [
     "dcm_joint_positions",
     "ik_enabled",
     "sample_camera_track",
+    "warn_unmatched_bones",
 ]
 
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
@@ -171,6 +172,7 @@ def sample_camera_track(
     if len(motion.cameras) == 0:
         raise FormatError(f"{source}: the motion has no camera keys (is it a camera VMD?)")
     check_fps(fps)
+    _check_finite(motion.cameras, ("distance", "target", "rotation"), source=source, what="camera key")
     check_vmd_frame(int(motion.cameras["frame"].max()), source=source)
     n = frame_count(int(motion.cameras["frame"].max()), fps)
     check_memory(n * 400.0, what=f"{source}: sampling {n} camera frames")
@@ -573,6 +575,26 @@ class BakedMotion:
         return int(self.positions.shape[0])
 
 
+def _check_finite(keys: np.ndarray, fields: tuple[str, ...], *, source: str, what: str) -> None:
+    """Refuse keys holding NaN or infinite values (they would play as NaN poses or eyes)."""
+    for name in fields:
+        values = np.asarray(keys[name], np.float64).reshape(len(keys), -1)
+        bad = ~np.isfinite(values).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise FormatError(f"{source}: {what} {i} (frame {int(keys['frame'][i])}): {name} is not a finite "
+                              f"number ({values[i].tolist()})")
+
+
+def warn_unmatched_bones(baked: BakedMotion, motion: object) -> None:
+    """One warning line when keyed bones of the dance are not in the model (they do not move it)."""
+    missing = list(baked.unmatched_bones)
+    if missing:
+        shown = ", ".join(missing[:8]) + (", …" if len(missing) > 8 else "")
+        warnings.warn(f"{motion}: {len(missing)} keyed bones are not in the model and do not move it ({shown})",
+                      stacklevel=2)
+
+
 def bake_motion(
     model: MmdModel,
     motion: VmdMotion,
@@ -597,6 +619,7 @@ def bake_motion(
     source = motion.source or "the motion"
     check_fps(fps)
     if len(motion.bones):
+        _check_finite(motion.bones, ("position", "rotation"), source=source, what="bone key")
         check_vmd_frame(int(motion.bones["frame"].max()), source=source)
     sk = _Skeleton(model)
     keys, unmatched = bone_keys_for_model(motion, sk.names)

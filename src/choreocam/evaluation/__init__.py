@@ -3,8 +3,9 @@
 Dance metrics (spec dance.md §6.7, §7): :mod:`.motion_features` (kinetic 72-d / geometric 32-d features),
 :mod:`.fid` (Fréchet distance and mean pairwise distance with the ground-truth standardisation),
 :mod:`.beat_align` (Bailando's and FACT's Beat Align Score), :mod:`.foot_contact` (EDGE's PFC, foot
-skating) and :mod:`.dance_extras` (freezing score, jitter). The names below are re-exported lazily, so
-importing one submodule does not import the others.
+skating) and :mod:`.dance_extras` (freezing score, jitter). Camera metrics (DanceCamera3D):
+:mod:`.camera_features` (visibility masks, kinetic and shot features, dancer missing rate, limbs capture
+difference). The names below are re-exported lazily, so importing one submodule does not import the others.
 """
 
 from __future__ import annotations
@@ -28,6 +29,11 @@ _EXPORTS = {
     "freezing_score": "dance_extras",
     "motion_jitter": "dance_extras",
     "mean_joint_speed": "dance_extras",
+    "camera_visibility": "camera_features",
+    "camera_kinetic_features": "camera_features",
+    "camera_shot_features": "camera_features",
+    "dancer_missing_rate": "camera_features",
+    "limbs_capture_difference": "camera_features",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -11,6 +11,7 @@ from choreocam.core.paths import PathLike, require_file
 from choreocam.formats.mmd_model import MmdModel
 from choreocam.formats.pmd import PMD_SIGNATURE, parse_pmd
 from choreocam.formats.pmx import PMX_SIGNATURE, parse_pmx
+from choreocam.formats.vmd import _looks_like
 
 __all__ = ["parse_model", "read_model"]
 
@@ -26,10 +27,13 @@ def parse_model(data: bytes | bytearray | memoryview, *, path: str = "<bytes>") 
         return parse_pmx(data, path=path)
     if head.startswith(PMD_SIGNATURE):
         return parse_pmd(data, path=path)
-    what = "the file is empty" if not head else f"signature {head!r}"
+    if not head:
+        raise FormatError(f"{path}: the file is empty, expected a PMD or PMX model (starting with "
+                          f"{PMD_SIGNATURE!r} or {PMX_SIGNATURE!r})")
+    looks = _looks_like(bytes(data[:32]))
     raise FormatError(
-        f"{path}: header at byte 0: {what} is not an MMD model signature ({PMD_SIGNATURE!r} for PMD, "
-        f"{PMX_SIGNATURE!r} for PMX)"
+        f"{path}: header at byte 0: signature {head!r} is not an MMD model signature ({PMD_SIGNATURE!r} for PMD, "
+        f"{PMX_SIGNATURE!r} for PMX)" + (f"; {looks}" if looks else "")
     )
 
 

@@ -45,6 +45,7 @@ import dataclasses
 import json
 import math
 import warnings
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,6 +67,7 @@ __all__ = [
     "SpectrogramResNet",
     "TokenConvAdapter",
     "build_genre_classifier",
+    "check_pretrained_dir",
     "genre_classifier_preset",
 ]
 
@@ -465,7 +467,132 @@ class GenreClassifier(nn.Module):
 
 def _first_line(err: BaseException) -> str:
     lines = str(err).strip().splitlines()
-    return lines[0] if lines else type(err).__name__
+    return (lines[0] if lines else type(err).__name__)[:200]
+
+
+#: Weight files of a ``save_pretrained`` folder, in the order transformers looks for them.
+_WEIGHT_FILES = ("model.safetensors", "model.safetensors.index.json", "pytorch_model.bin",
+                 "pytorch_model.bin.index.json")
+_EXPECTED_LAYOUT = "a folder written by save_pretrained: config.json and model.safetensors or pytorch_model.bin"
+_MAX_SAFETENSORS_HEADER = 100 << 20  # the safetensors library's own limit on the JSON header
+
+
+def _check_safetensors(path: Path) -> None:
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        head = fh.read(8)
+        n = int.from_bytes(head, "little") if len(head) == 8 else -1
+        if n < 2 or n > min(size - 8, _MAX_SAFETENSORS_HEADER):
+            raise FormatError(f"{path}: not a safetensors file (truncated, or its header length {n} does not fit "
+                              f"the {size}-byte file)")
+        try:
+            header = json.loads(fh.read(n))
+        except (ValueError, UnicodeDecodeError) as err:
+            raise FormatError(f"{path}: not a safetensors file (its header is not JSON: {_first_line(err)})") from None
+    if not isinstance(header, dict):
+        raise FormatError(f"{path}: not a safetensors file (its header is not a JSON object)")
+    end = 0
+    for name, info in header.items():
+        if name == "__metadata__":
+            continue
+        offsets = info.get("data_offsets") if isinstance(info, dict) else None
+        if (not isinstance(offsets, list) or len(offsets) != 2 or not all(type(o) is int for o in offsets)
+                or not 0 <= offsets[0] <= offsets[1]):
+            raise FormatError(f"{path}: not a safetensors file (tensor {name!r:.80} has no valid data_offsets)")
+        end = max(end, offsets[1])
+    if 8 + n + end > size:
+        raise FormatError(f"{path}: truncated: its header describes {8 + n + end} bytes, the file has {size}")
+
+
+def _check_torch_bin(path: Path) -> None:
+    try:
+        if zipfile.is_zipfile(path):
+            with zipfile.ZipFile(path) as zf:
+                if any(name.endswith("data.pkl") for name in zf.namelist()):
+                    return
+        else:
+            with path.open("rb") as fh:
+                if fh.read(2) == b"\x80\x02":  # torch's legacy (pre-1.6) format: a pickle
+                    return
+    except (OSError, zipfile.BadZipFile, ValueError) as err:
+        raise FormatError(f"{path}: not a PyTorch checkpoint ({_first_line(err)})") from None
+    raise FormatError(f"{path}: not a PyTorch checkpoint (expected the zip archive torch.save writes; "
+                      "truncated or garbage)")
+
+
+def _check_weight_index(path: Path) -> None:
+    try:
+        index = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise FormatError(f"{path}: not a weight index (expected JSON with a weight_map; {_first_line(err)})") \
+            from None
+    weight_map = index.get("weight_map") if isinstance(index, dict) else None
+    if not isinstance(weight_map, dict) or not all(isinstance(v, str) for v in weight_map.values()):
+        raise FormatError(f"{path}: not a weight index (expected a JSON object with a weight_map of file names)")
+    for shard in sorted(set(weight_map.values())):
+        shard_path = path.parent / shard
+        if Path(shard).name != shard or not shard_path.is_file():
+            raise FormatError(f"{path}: lists the weight file {shard!r:.80}, which is not in {path.parent}")
+        (_check_safetensors if shard.endswith(".safetensors") else _check_torch_bin)(shard_path)
+
+
+def check_pretrained_dir(config: GenreClassifierConfig, pretrained_dir: Path) -> None:
+    """Check a pretrained AST folder without loading its weights (cheap: call it before any other work).
+
+    Checks that it is a folder holding a ``config.json`` of an Audio Spectrogram Transformer of the
+    shape ``config`` asks for, and a weight file that is complete as far as its header tells
+    (``model.safetensors``, ``pytorch_model.bin`` or a sharded index with its shards, the first
+    present in the order transformers uses).
+
+    Raises:
+        UsageError: ``config`` is not the AST backbone, or ``pretrained_dir`` is not a directory.
+        FormatError: ``config.json`` or the weights are missing, unreadable, truncated or of another model.
+        ConfigError: the directory's AST shape differs from ``config`` (the message lists the fields).
+    """
+    pretrained_dir = Path(pretrained_dir)
+    if config.backbone != "ast":
+        raise UsageError(f"{pretrained_dir}: pretrained weights are for the AST backbone, not {config.backbone!r}")
+    if not pretrained_dir.is_dir():
+        raise UsageError(f"{pretrained_dir}: pretrained AST directory does not exist or is not a directory")
+    config_file = pretrained_dir / "config.json"
+    if not config_file.is_file():
+        raise FormatError(f"{pretrained_dir}: no config.json; expected {_EXPECTED_LAYOUT}")
+    try:
+        saved = json.loads(config_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise FormatError(f"{config_file}: not a readable JSON config ({_first_line(err)}); expected "
+                          f"{_EXPECTED_LAYOUT}") from None
+    if not isinstance(saved, dict):
+        raise FormatError(f"{config_file}: expected a JSON object (a saved AST config), got {type(saved).__name__}")
+    from transformers import ASTConfig
+
+    model_type = saved.get("model_type")
+    if model_type != ASTConfig.model_type:
+        raise FormatError(
+            f"{config_file}: model_type is {model_type!r:.80}, not an Audio Spectrogram Transformer "
+            f"({ASTConfig.model_type!r})"
+        )
+    try:
+        theirs = ASTConfig.from_pretrained(str(pretrained_dir), local_files_only=True)
+    except Exception as err:  # noqa: BLE001 - whatever transformers raises for a bad config is a format problem
+        raise FormatError(f"{config_file}: not a readable AST config ({_first_line(err)})") from None
+    mismatched = [
+        f"{ours}={getattr(config, ours)!r} vs {name}={getattr(theirs, name, None)!r}"
+        for ours, name in _AST_SHAPE_FIELDS.items()
+        if getattr(config, ours) != getattr(theirs, name, None)
+    ]
+    if mismatched:
+        raise ConfigError(f"{pretrained_dir}: pretrained AST does not match the config: {'; '.join(mismatched)}")
+    weights = next((pretrained_dir / n for n in _WEIGHT_FILES if (pretrained_dir / n).is_file()), None)
+    if weights is None:
+        raise FormatError(f"{pretrained_dir}: no AST weights (model.safetensors or pytorch_model.bin); expected "
+                          f"{_EXPECTED_LAYOUT}")
+    if weights.name.endswith(".index.json"):
+        _check_weight_index(weights)
+    elif weights.suffix == ".safetensors":
+        _check_safetensors(weights)
+    else:
+        _check_torch_bin(weights)
 
 
 def build_genre_classifier(
@@ -478,42 +605,20 @@ def build_genre_classifier(
         pretrained_dir: a folder written by ``save_pretrained`` of an ``ASTModel`` or
             ``ASTForAudioClassification`` (e.g. a local copy of the AudioSet AST), read with
             ``local_files_only=True``; its AST shape must match ``config``. ``None``: random weights.
+            It is checked with :func:`check_pretrained_dir` before the model is built.
 
     Raises:
         UsageError: ``pretrained_dir`` is given for the ResNet backbone, or is not a directory.
-        FormatError: the directory holds no loadable AST.
+        FormatError: the directory holds no loadable AST (every failure of the weights is one line
+            naming the folder).
         ConfigError: the directory's AST shape differs from ``config`` (the message lists the fields).
     """
-    model = GenreClassifier(config)
     if pretrained_dir is None:
-        return model
+        return GenreClassifier(config)
     pretrained_dir = Path(pretrained_dir)
-    if config.backbone != "ast":
-        raise UsageError(f"{pretrained_dir}: pretrained weights are for the AST backbone, not {config.backbone!r}")
-    if not pretrained_dir.is_dir():
-        raise UsageError(f"{pretrained_dir}: pretrained AST directory does not exist or is not a directory")
-    from transformers import ASTConfig, ASTModel
-
-    config_file = pretrained_dir / "config.json"
-    try:
-        model_type = json.loads(config_file.read_text(encoding="utf-8")).get("model_type")
-        theirs = ASTConfig.from_pretrained(str(pretrained_dir), local_files_only=True)
-    except (OSError, ValueError, TypeError, AttributeError) as err:
-        raise FormatError(
-            f"{pretrained_dir}: not a saved AST (config.json missing or unreadable): {_first_line(err)}"
-        ) from None
-    if model_type != ASTConfig.model_type:
-        raise FormatError(
-            f"{config_file}: model_type is {model_type!r}, not an Audio Spectrogram Transformer "
-            f"({ASTConfig.model_type!r})"
-        )
-    mismatched = [
-        f"{ours}={getattr(config, ours)!r} vs {name}={getattr(theirs, name, None)!r}"
-        for ours, name in _AST_SHAPE_FIELDS.items()
-        if getattr(config, ours) != getattr(theirs, name, None)
-    ]
-    if mismatched:
-        raise ConfigError(f"{pretrained_dir}: pretrained AST does not match the config: {'; '.join(mismatched)}")
+    check_pretrained_dir(config, pretrained_dir)
+    model = GenreClassifier(config)
+    from transformers import ASTModel
     from transformers.utils import logging as hf_logging
 
     bars, verbosity = hf_logging.is_progress_bar_enabled(), hf_logging.get_verbosity()
@@ -523,8 +628,11 @@ def build_genre_classifier(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "some weights were not used" for a checkpoint with a head
             ast, info = ASTModel.from_pretrained(str(pretrained_dir), local_files_only=True, output_loading_info=True)
-    except (OSError, ValueError, RuntimeError) as err:
-        raise FormatError(f"{pretrained_dir}: cannot load AST weights: {_first_line(err)}") from None
+    except MemoryError:
+        raise FormatError(f"{pretrained_dir}: cannot load AST weights: out of memory") from None
+    except Exception as err:  # noqa: BLE001 - safetensors, torch.load and pickle errors of a corrupt file alike
+        raise FormatError(f"{pretrained_dir}: cannot load AST weights ({type(err).__name__}: "
+                          f"{_first_line(err)})") from None
     finally:
         hf_logging.set_verbosity(verbosity)
         if bars:
@@ -534,5 +642,8 @@ def build_genre_classifier(
             f"{pretrained_dir}: AST weights are incomplete: missing {sorted(info.get('missing_keys', ()))[:5]}, "
             f"mismatched {sorted(info.get('mismatched_keys', ()))[:5]}"
         )
-    model.backbone.load_state_dict(ast.state_dict(), strict=True)
+    try:
+        model.backbone.load_state_dict(ast.state_dict(), strict=True)
+    except RuntimeError as err:
+        raise FormatError(f"{pretrained_dir}: AST weights do not fit the model ({_first_line(err)})") from None
     return model

@@ -322,6 +322,10 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
 
     stages.start("playback")
     baked = bake_motion(mmd_model, vmd, fps=FPS, n_frames=analysis.n_frames)
+    if dance is not None:
+        from choreocam.convert.mmd_playback import warn_unmatched_bones
+
+        warn_unmatched_bones(baked, dance)
     joints = dcm_joint_positions(baked, warn=False)
     stages.stop()
 

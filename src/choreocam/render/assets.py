@@ -13,6 +13,7 @@ parent–child bone.
 
 from __future__ import annotations
 
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,12 +24,19 @@ from choreocam.core.errors import ConfigError, FormatError, MissingDependencyErr
 from choreocam.formats.mmd_model import MmdModel
 
 __all__ = [
+    "MAX_TEXTURE_PIXELS",
+    "MAX_TEXTURE_SIDE",
     "MeshAsset",
     "MaterialDraw",
     "SkeletonAsset",
     "load_texture",
     "skin_matrices",
 ]
+
+#: Largest texture side decoded, in pixels (GPUs' usual GL_MAX_TEXTURE_SIZE) ...
+MAX_TEXTURE_SIDE = 16384
+#: ... and largest pixel count (8192 x 8192: 256 MiB as RGBA); larger textures are drawn in the material colour.
+MAX_TEXTURE_PIXELS = 8192 * 8192
 
 #: Extensions of sphere-map textures, which are not drawn.
 _SPHERE_EXTS = (".sph", ".spa")
@@ -91,8 +99,9 @@ class MeshAsset:
     def from_model(cls, model: MmdModel, *, texture_dir: Path | str | None = None) -> MeshAsset:
         """Prepare ``model`` for drawing; textures are looked up under ``texture_dir`` (the model's folder).
 
-        Missing or unreadable texture files fall back to the material colour, with one warning
-        naming them. Materials whose alpha is 0 (MMD's way to hide parts) are dropped.
+        Missing, unreadable or too large texture files (see :func:`load_texture`) fall back to the
+        material colour, with one warning naming them (and the size of a too large one). Materials
+        whose alpha is 0 (MMD's way to hide parts) are dropped.
 
         Raises:
             FormatError: the mesh references bones or vertices that do not exist, or the
@@ -171,6 +180,10 @@ def _find_texture(name: str, folder: Path, missing: list[str]) -> np.ndarray | N
         return None
     try:
         return load_texture(path)
+    except _TextureTooLarge as exc:
+        missing.append(f"{rel} ({exc.size_text}, over the {MAX_TEXTURE_SIDE}-pixel side or "
+                       f"{MAX_TEXTURE_PIXELS}-pixel limit)")
+        return None
     except FormatError:
         missing.append(rel)
         return None
@@ -188,22 +201,61 @@ def _case_insensitive(folder: Path, rel: str) -> Path | None:
     return here if here.is_file() else None
 
 
+class _TextureTooLarge(FormatError):
+    """A texture whose header declares more pixels than :data:`MAX_TEXTURE_PIXELS` (it is not decoded)."""
+
+    def __init__(self, path: Path | str, size_text: str) -> None:
+        super().__init__(f"{path}: texture of {size_text} is too large to decode (at most {MAX_TEXTURE_SIDE} "
+                         f"pixels a side and {MAX_TEXTURE_PIXELS} pixels in all)")
+        self.size_text = size_text
+
+
+def _bomb_size(path: Path | str, exc: Exception) -> str:
+    # Pillow refuses images over twice its MAX_IMAGE_PIXELS in Image.open, before the size is returned:
+    # read a PNG's size from its IHDR, else take the pixel count from Pillow's message.
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError:
+        head = b""
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        return f"{int.from_bytes(head[16:20], 'big')}x{int.from_bytes(head[20:24], 'big')} pixels"
+    match = re.search(r"\((\d+) pixels\)", str(exc))
+    return f"{match.group(1)} pixels" if match else "more pixels than Pillow's decompression-bomb limit"
+
+
 def load_texture(path: Path | str) -> np.ndarray:
     """Read an image file as (H, W, 4) uint8 RGBA, top row first (Pillow: BMP, PNG, TGA, JPEG, DDS …).
 
+    The size is read from the header first: images over :data:`MAX_TEXTURE_SIDE` pixels a side or
+    :data:`MAX_TEXTURE_PIXELS` pixels in all (decompression bombs among them) are refused before
+    anything is decoded.
+
     Raises:
         MissingDependencyError: Pillow is not installed.
-        FormatError: the file is not an image Pillow can read.
+        FormatError: the file is not an image Pillow can read, or it is too large.
     """
     try:
         from PIL import Image
     except ImportError as exc:  # pragma: no cover - Pillow is a dependency
         raise MissingDependencyError("reading textures needs Pillow: pip install pillow") from exc
     try:
-        with Image.open(path) as im:
-            return np.asarray(im.convert("RGBA"), np.uint8).copy()
-    except (OSError, ValueError) as exc:
-        raise FormatError(f"{path}: not a readable image ({exc})") from exc
+        with warnings.catch_warnings():
+            # Pillow warns (and, over twice its limit, raises) for huge images; both mean "too large" here.
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                width, height = im.size
+                if width > MAX_TEXTURE_SIDE or height > MAX_TEXTURE_SIDE or width * height > MAX_TEXTURE_PIXELS:
+                    raise _TextureTooLarge(path, f"{width}x{height} pixels")
+                return np.asarray(im.convert("RGBA"), np.uint8).copy()
+    except FormatError:
+        raise
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        raise _TextureTooLarge(path, _bomb_size(path, exc)) from None
+    except MemoryError:
+        raise FormatError(f"{path}: not a readable image (out of memory while decoding it)") from None
+    except Exception as exc:  # noqa: BLE001 - Pillow's decoders raise many types for a corrupt file
+        raise FormatError(f"{path}: not a readable image ({' '.join(str(exc).split())[:200]})") from exc
 
 
 def skin_matrices(world: np.ndarray, rest: np.ndarray) -> np.ndarray:

@@ -230,7 +230,7 @@ def load_dancer(motion: PathLike, *, model: PathLike | None = None, style: str =
         ConfigError: a bad style, or a model given with a joint file.
     """
     from choreocam.convert.mannequin import build_mannequin
-    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions
+    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, warn_unmatched_bones
     from choreocam.formats.model import read_model
     from choreocam.formats.vmd import read_vmd
 
@@ -249,6 +249,7 @@ def load_dancer(motion: PathLike, *, model: PathLike | None = None, style: str =
         raise FormatError(f"{path}: this is a camera motion (no bone keys); pass it as the camera, not the dance")
     mmd_model = read_model(model) if model is not None else build_mannequin()
     baked = bake_motion(mmd_model, vmd, fps=MMD_FPS)
+    warn_unmatched_bones(baked, path)
     if style == "skeleton":
         joints = dcm_joint_positions(baked, warn=False)
         sk = SkeletonAsset(joints=joints, parents=np.asarray(DCM_PARENTS), fps=baked.fps, names=DCM_JOINTS)
