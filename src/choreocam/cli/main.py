@@ -6,6 +6,7 @@ command-line usage error also exits with 2. Library warnings are printed as one 
 
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -696,6 +697,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = app(args=args, prog_name="choreocam", standalone_mode=False)
+        if result == 130:  # typer turns Ctrl-C during a command into a silent exit code 130
+            print("choreocam: interrupted", file=sys.stderr)
         return int(result) if isinstance(result, int) else 0
     except ChoreocamError as exc:
         print(f"choreocam: error: {_one_line(str(exc))}", file=sys.stderr)
@@ -713,6 +716,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except _Terminated:
         print("choreocam: terminated", file=sys.stderr)
+        if argv is None:  # the program itself: stop now, as an interrupted native extension may not shut down
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(143)
         return 143
     except MemoryError:
         print("choreocam: error: out of memory (try a shorter input, a smaller --size or fewer frames)",

@@ -483,14 +483,16 @@ def _check_safetensors(path: Path) -> None:
         head = fh.read(8)
         n = int.from_bytes(head, "little") if len(head) == 8 else -1
         if n < 2 or n > min(size - 8, _MAX_SAFETENSORS_HEADER):
-            raise FormatError(f"{path}: not a safetensors file (truncated, or its header length {n} does not fit "
-                              f"the {size}-byte file)")
+            raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a safetensors file "
+                              f"(truncated, or its header length {n} does not fit the {size}-byte file)")
         try:
             header = json.loads(fh.read(n))
         except (ValueError, UnicodeDecodeError) as err:
-            raise FormatError(f"{path}: not a safetensors file (its header is not JSON: {_first_line(err)})") from None
+            raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a safetensors file "
+                              f"(its header is not JSON: {_first_line(err)})") from None
     if not isinstance(header, dict):
-        raise FormatError(f"{path}: not a safetensors file (its header is not a JSON object)")
+        raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a safetensors file "
+                          "(its header is not a JSON object)")
     end = 0
     for name, info in header.items():
         if name == "__metadata__":
@@ -498,10 +500,12 @@ def _check_safetensors(path: Path) -> None:
         offsets = info.get("data_offsets") if isinstance(info, dict) else None
         if (not isinstance(offsets, list) or len(offsets) != 2 or not all(type(o) is int for o in offsets)
                 or not 0 <= offsets[0] <= offsets[1]):
-            raise FormatError(f"{path}: not a safetensors file (tensor {name!r:.80} has no valid data_offsets)")
+            raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a safetensors file "
+                              f"(tensor {name!r:.80} has no valid data_offsets)")
         end = max(end, offsets[1])
     if 8 + n + end > size:
-        raise FormatError(f"{path}: truncated: its header describes {8 + n + end} bytes, the file has {size}")
+        raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is truncated (its header describes "
+                          f"{8 + n + end} bytes, the file has {size})")
 
 
 def _check_torch_bin(path: Path) -> None:
@@ -515,24 +519,27 @@ def _check_torch_bin(path: Path) -> None:
                 if fh.read(2) == b"\x80\x02":  # torch's legacy (pre-1.6) format: a pickle
                     return
     except (OSError, zipfile.BadZipFile, ValueError) as err:
-        raise FormatError(f"{path}: not a PyTorch checkpoint ({_first_line(err)})") from None
-    raise FormatError(f"{path}: not a PyTorch checkpoint (expected the zip archive torch.save writes; "
-                      "truncated or garbage)")
+        raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a PyTorch checkpoint "
+                          f"({_first_line(err)})") from None
+    raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a PyTorch checkpoint (expected "
+                      "the zip archive torch.save writes; it is truncated or something else)")
 
 
 def _check_weight_index(path: Path) -> None:
     try:
         index = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
-        raise FormatError(f"{path}: not a weight index (expected JSON with a weight_map; {_first_line(err)})") \
-            from None
+        raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a weight index (expected "
+                          f"JSON with a weight_map; {_first_line(err)})") from None
     weight_map = index.get("weight_map") if isinstance(index, dict) else None
     if not isinstance(weight_map, dict) or not all(isinstance(v, str) for v in weight_map.values()):
-        raise FormatError(f"{path}: not a weight index (expected a JSON object with a weight_map of file names)")
+        raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} is not a weight index (expected "
+                          "a JSON object with a weight_map of file names)")
     for shard in sorted(set(weight_map.values())):
         shard_path = path.parent / shard
         if Path(shard).name != shard or not shard_path.is_file():
-            raise FormatError(f"{path}: lists the weight file {shard!r:.80}, which is not in {path.parent}")
+            raise FormatError(f"{path.parent}: cannot load AST weights: {path.name} lists the weight file "
+                              f"{shard!r:.80}, which is not in the folder")
         (_check_safetensors if shard.endswith(".safetensors") else _check_torch_bin)(shard_path)
 
 
@@ -556,14 +563,15 @@ def check_pretrained_dir(config: GenreClassifierConfig, pretrained_dir: Path) ->
         raise UsageError(f"{pretrained_dir}: pretrained AST directory does not exist or is not a directory")
     config_file = pretrained_dir / "config.json"
     if not config_file.is_file():
-        raise FormatError(f"{pretrained_dir}: no config.json; expected {_EXPECTED_LAYOUT}")
+        raise FormatError(f"{pretrained_dir}: not a saved AST: no config.json; expected {_EXPECTED_LAYOUT}")
     try:
         saved = json.loads(config_file.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
-        raise FormatError(f"{config_file}: not a readable JSON config ({_first_line(err)}); expected "
-                          f"{_EXPECTED_LAYOUT}") from None
+        raise FormatError(f"{pretrained_dir}: not a saved AST: config.json is not readable JSON ({_first_line(err)}); "
+                          f"expected {_EXPECTED_LAYOUT}") from None
     if not isinstance(saved, dict):
-        raise FormatError(f"{config_file}: expected a JSON object (a saved AST config), got {type(saved).__name__}")
+        raise FormatError(f"{pretrained_dir}: not a saved AST: config.json holds a {type(saved).__name__}, "
+                          "expected a JSON object (a saved AST config)")
     from transformers import ASTConfig
 
     model_type = saved.get("model_type")
@@ -575,7 +583,8 @@ def check_pretrained_dir(config: GenreClassifierConfig, pretrained_dir: Path) ->
     try:
         theirs = ASTConfig.from_pretrained(str(pretrained_dir), local_files_only=True)
     except Exception as err:  # noqa: BLE001 - whatever transformers raises for a bad config is a format problem
-        raise FormatError(f"{config_file}: not a readable AST config ({_first_line(err)})") from None
+        raise FormatError(f"{pretrained_dir}: not a saved AST: config.json is not an AST config "
+                          f"({_first_line(err)})") from None
     mismatched = [
         f"{ours}={getattr(config, ours)!r} vs {name}={getattr(theirs, name, None)!r}"
         for ours, name in _AST_SHAPE_FIELDS.items()
@@ -585,8 +594,8 @@ def check_pretrained_dir(config: GenreClassifierConfig, pretrained_dir: Path) ->
         raise ConfigError(f"{pretrained_dir}: pretrained AST does not match the config: {'; '.join(mismatched)}")
     weights = next((pretrained_dir / n for n in _WEIGHT_FILES if (pretrained_dir / n).is_file()), None)
     if weights is None:
-        raise FormatError(f"{pretrained_dir}: no AST weights (model.safetensors or pytorch_model.bin); expected "
-                          f"{_EXPECTED_LAYOUT}")
+        raise FormatError(f"{pretrained_dir}: cannot load AST weights: no model.safetensors or pytorch_model.bin; "
+                          f"expected {_EXPECTED_LAYOUT}")
     if weights.name.endswith(".index.json"):
         _check_weight_index(weights)
     elif weights.suffix == ".safetensors":

@@ -1,0 +1,167 @@
+"""Kill during write (issue 19 §1.5, §2): SIGINT, SIGTERM or SIGKILL at any point leaves every output absent, the
+old one, or the complete new one; film's set is moved into place whole; two runs into one folder do not interleave;
+ffmpeg dies with its parent."""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from choreocam.cli.main import main
+from choreocam.core.paths import STAGING_PREFIX
+from tests.robustness.conftest import one_line_error
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "-m", "choreocam.cli.main", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _film_args(inputs, out: Path, *extra: str) -> list[str]:
+    return ["film", str(inputs.song), "--dance", str(inputs.dance), "-o", str(out), "--no-render", "--quiet",
+            *extra]
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()} if folder.is_dir() else {}
+
+
+def _complete(folder: Path) -> bool:
+    report = folder / "report.json"
+    if not report.is_file():
+        return False
+    names = json.loads(report.read_text())["files"]
+    return all((folder / n).is_file() for n in names)
+
+
+def _kill_and_check(inputs, out: Path, sig: int, delay: float, old: dict[str, bytes]) -> str:
+    proc = _start(_film_args(inputs, out, "--force"))
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    now = _snapshot(out)
+    if proc.returncode == 0:  # finished before the signal
+        assert _complete(out), err
+        return "complete"
+    assert "Traceback" not in err, err
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "interrupted" in err, (proc.returncode, err)
+    elif sig == signal.SIGTERM:
+        assert proc.returncode == 143 and "terminated" in err, (proc.returncode, err)
+    if now == old:
+        outcome = "old"
+    else:
+        assert _complete(out), sorted(now)
+        outcome = "complete"
+    staging = list(out.glob(f"{STAGING_PREFIX}*")) if out.is_dir() else []
+    if sig != signal.SIGKILL:
+        assert not staging, staging
+        if not old:
+            assert not out.exists() or _complete(out), "an empty or partial folder was left"
+    return outcome
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_film_leaves_the_old_set_or_the_new_one(inputs, tmp_path, sig):
+    out = tmp_path / "set"
+    assert _kill_and_check(inputs, out, sig, 2.0, {}) in ("old", "complete")
+    assert main(_film_args(inputs, out)) == 0 or _complete(out)  # a rerun works (cleans a SIGKILL's leftovers)
+    assert _complete(out) and not list(out.glob(f"{STAGING_PREFIX}*"))
+    old = _snapshot(out)
+    assert _kill_and_check(inputs, out, sig, 2.0, old) in ("old", "complete")
+
+
+@pytest.mark.slow
+def test_kills_at_random_points(inputs, tmp_path):
+    rng = random.Random(19)
+    outcomes: dict[str, int] = {}
+    out = tmp_path / "set"
+    assert main(_film_args(inputs, out)) == 0
+    for _ in range(18):
+        sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+        got = _kill_and_check(inputs, out, sig, rng.uniform(0.2, 6.0), _snapshot(out))
+        outcomes[got] = outcomes.get(got, 0) + 1
+    print(f"\nkill outcomes: {outcomes}")
+    assert sum(outcomes.values()) == 18
+
+
+def test_two_runs_into_one_folder_do_not_interleave(inputs, tmp_path, capsys):
+    out = tmp_path / "set"
+    out.mkdir()
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running film holds it
+        assert main(_film_args(inputs, out)) == 2
+        assert "another choreocam run is writing into this folder" in one_line_error(capsys.readouterr().err)
+    finally:
+        os.close(fd)
+    assert list(out.iterdir()) == []
+
+
+def test_a_failed_film_leaves_no_new_folder(inputs, tmp_path, capsys):
+    out = tmp_path / "set"
+    bad = tmp_path / "bad.vmd"
+    bad.write_bytes(b"Vocaloid Motion Data 0002\0\0\0\0\0" + b"x" * 30)
+    assert main(["film", str(inputs.song), "--dance", str(bad), "-o", str(out), "--no-render", "--quiet"]) == 2
+    one_line_error(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_a_failing_step_keeps_the_old_set(inputs, tmp_path, monkeypatch):
+    out = tmp_path / "set"
+    assert main(_film_args(inputs, out)) == 0
+    old = _snapshot(out)
+    import choreocam.formats.bvh as bvh
+
+    def broken(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise OSError(28, "No space left on device", str(out / "dance.bvh"))
+
+    monkeypatch.setattr(bvh, "write_bvh", broken)
+    assert main(_film_args(inputs, out, "--force")) == 2
+    assert _snapshot(out) == old and not list(out.glob(f"{STAGING_PREFIX}*"))
+
+
+@pytest.mark.usefixtures("gl")
+def test_ffmpeg_dies_with_a_killed_render(inputs, tmp_path):
+    out = tmp_path / "v.mp4"
+    proc = _start(["render", "--motion", str(inputs.dance), "-o", str(out), "--quiet", "--size", "320x180"])
+    deadline = time.time() + 60
+    while time.time() < deadline and not _ffmpeg_writing(tmp_path):
+        time.sleep(0.05)
+    assert _ffmpeg_writing(tmp_path), "ffmpeg never started"
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.time() + 10
+    while time.time() < deadline and _ffmpeg_writing(tmp_path):
+        time.sleep(0.05)
+    assert not _ffmpeg_writing(tmp_path), "ffmpeg outlived its parent"
+    assert not out.exists()
+
+
+def _ffmpeg_writing(folder: Path) -> bool:
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if cmd and b"ffmpeg" in Path(cmd[0].decode(errors="replace")).name.encode() and any(
+                str(folder).encode() in part for part in cmd):
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().split()[2]
+            except OSError:
+                continue
+            if state != "Z":
+                return True
+    return False
