@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -28,7 +27,14 @@ import numpy as np
 
 from choreocam.core.errors import ConfigError
 from choreocam.core.limits import check_frame_offset, check_vmd_frame
-from choreocam.core.paths import PathLike, StagedFolder, atomic_write_text, check_output_folder, require_file
+from choreocam.core.paths import (
+    PathLike,
+    StagedFolder,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_folder,
+    require_file,
+)
 
 __all__ = [
     "FILM_OUTPUTS",
@@ -342,7 +348,7 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
     write_vmd(camera_motion, files["camera.vmd"])
     files["dance.vmd"] = out / "dance.vmd"
     if dance is not None:
-        shutil.copyfile(dance, files["dance.vmd"])  # into the staging folder: the umask's mode, as open() gives
+        atomic_write_bytes(files["dance.vmd"], Path(dance).read_bytes())  # the input's bytes, the umask's mode
     else:
         write_vmd(vmd, files["dance.vmd"])
     files["dance.bvh"] = out / "dance.bvh"

@@ -32,6 +32,7 @@ drums and the oscillators, so a song is a pure function of ``(duration_s, seed, 
 
 from __future__ import annotations
 
+import io
 import math
 import zlib
 from collections.abc import Iterator
@@ -43,7 +44,7 @@ import numpy as np
 from scipy import ndimage, signal
 
 from choreocam.core.errors import ConfigError
-from choreocam.core.paths import PathLike, atomic_write, ensure_distinct
+from choreocam.core.paths import PathLike, atomic_write_bytes, ensure_distinct
 
 __all__ = [
     "BEATS_PER_BAR",
@@ -683,7 +684,9 @@ def write_song(song: Song, path: PathLike, *, subtype: str = "PCM_16", inputs: t
         raise ConfigError(f"subtype must be one of {', '.join(_SUBTYPES)}, got {subtype!r}")
     ensure_distinct(path, *inputs)
     audio = np.asarray(song.audio, dtype=np.float32)
-    return atomic_write(path, lambda fh: soundfile.write(fh, audio, song.sr, subtype=subtype, format="WAV"))
+    buf = io.BytesIO()  # encoded in memory: soundfile turns a failed file write (full disk) into an assertion
+    soundfile.write(buf, audio, song.sr, subtype=subtype, format="WAV")
+    return atomic_write_bytes(path, buf.getbuffer())
 
 
 # --------------------------------------------------------------------------------------------------
