@@ -165,3 +165,91 @@ def _ffmpeg_writing(folder: Path) -> bool:
             if state != "Z":
                 return True
     return False
+
+
+def _readable(path: Path) -> bool:
+    """Whether ``path`` is a complete file of its kind."""
+    import numpy as np
+
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".vmd":
+            from choreocam.formats.vmd import read_vmd
+
+            read_vmd(path)
+        elif suffix == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                [z[k] for k in z.files]
+        elif suffix == ".npy":
+            np.load(path, allow_pickle=False)
+        elif suffix == ".json":
+            json.loads(path.read_text())
+        elif suffix == ".pmx":
+            from choreocam.formats.model import read_model
+
+            read_model(path)
+        elif suffix == ".wav":
+            import soundfile
+
+            soundfile.read(path)
+        else:
+            return path.stat().st_size > 0
+    except Exception:  # noqa: BLE001 - anything unreadable is incomplete
+        return False
+    return True
+
+
+def _single_output_commands(i, out: Path) -> dict[str, list[str]]:  # noqa: ANN001
+    o = str(out)
+    return {
+        "vmd build": ["vmd", "build", str(i.json), "-o", o + ".vmd"],
+        "camera sample": ["camera", "sample", str(i.camera), "-o", o + ".npz", "--fps", "240"],
+        "motion bake": ["motion", "bake", "--motion", str(i.dance), "-o", o + ".npz", "--fps", "120"],
+        "model mannequin": ["model", "mannequin", "-o", o + ".pmx"],
+        "music features": ["music", "features", str(i.song), "-o", o + ".npy"],
+        "music beats": ["music", "beats", str(i.song), "-o", o + ".json"],
+        "music generate": ["music", "generate", "-o", o + ".wav", "--seconds", "20"],
+        "camera generate": ["camera", "generate", "--music", str(i.song), "--motion", str(i.dance), "-o", o + ".vmd"],
+    }
+
+
+def _kill_single(inputs, tmp_path: Path, command: str, sig: int, delay: float, old: bytes | None) -> str:  # noqa: ANN001
+    args = _single_output_commands(inputs, tmp_path / "x")[command]
+    out = Path(args[args.index("-o") + 1])
+    if old is not None:
+        out.write_bytes(old)
+        args = [*args, "--force"]
+    proc = _start(args)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
+    if sig != signal.SIGKILL:
+        assert not leftovers, leftovers
+    if not out.exists():
+        assert old is None
+        return "absent"
+    if old is not None and out.read_bytes() == old:
+        return "old"
+    assert _readable(out), f"{command}: {out} is neither absent, the old file nor complete"
+    return "complete"
+
+
+@pytest.mark.parametrize("command", ["motion bake", "music generate"])
+def test_a_killed_command_leaves_no_half_file(inputs, tmp_path, command):
+    assert _kill_single(inputs, tmp_path, command, signal.SIGKILL, 1.2, b"old") in ("old", "complete")
+
+
+@pytest.mark.slow
+def test_every_writing_command_killed_at_random_points(inputs, tmp_path):
+    rng = random.Random(7)
+    outcomes: dict[str, int] = {}
+    for command in _single_output_commands(inputs, tmp_path):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            folder = tmp_path / f"{command.replace(' ', '_')}-{int(sig)}"
+            folder.mkdir()
+            old = b"old" if rng.random() < 0.5 else None
+            got = _kill_single(inputs, folder, command, sig, rng.uniform(0.3, 3.0), old)
+            outcomes[got] = outcomes.get(got, 0) + 1
+    print(f"\nkill outcomes over {sum(outcomes.values())} runs: {outcomes}")
