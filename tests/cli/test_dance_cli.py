@@ -10,7 +10,7 @@ import pytest
 
 from choreocam.cli.dance import dance_generate, load_dance_model, train_dance
 from choreocam.convert.smpl_export import read_amass_npz
-from choreocam.core.errors import UsageError
+from choreocam.core.errors import ConfigError, UsageError
 from choreocam.data.choreospectrum import write_choreospectrum_sequence, write_choreospectrum_split
 from choreocam.data.representations import encode_enchantdance219
 from choreocam.formats.vmd import read_vmd
@@ -154,7 +154,7 @@ def test_bad_inputs(tmp_path, data, song):
         dance_generate(song, tmp_path, tmp_path / "dance.fbx")
     with pytest.raises(UsageError, match="does not exist"):
         dance_generate(song, tmp_path / "nothing", tmp_path / "dance.bvh")
-    with pytest.raises(UsageError, match="--seconds must be a positive"):
+    with pytest.raises(ConfigError, match=r"--seconds must be in \(0, 36000\] seconds"):
         dance_generate(song, tmp_path, tmp_path / "dance.bvh", seconds=-1.0)
 
 

@@ -514,16 +514,19 @@ def _generate(music: Path, checkpoint: Path, *, genre: str, genre_checkpoint: Pa
               seed: int, steps: int, guidance: float | None, progress: Any = None) -> tuple[Any, Any]:
     from choreocam.audio.features import music_features as features
     from choreocam.audio.io import load_audio
+    from choreocam.core.limits import check_seconds
+    from choreocam.core.paths import require_file
     from choreocam.pipelines.dance import DanceGenerationOptions, generate_dance
 
-    if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
-        raise UsageError(f"--seconds must be a positive number, got {seconds!r}")
+    if seconds is not None:
+        check_seconds(seconds, name="--seconds")
+    require_file(music, what="song")
     loaded = load_dance_model(checkpoint)
+    options = DanceGenerationOptions(steps=steps, guidance=guidance, seed=seed,  # checked before the song is read
+                                     window=None if loaded.kind == DANCE_EDGE_KIND else loaded.window)
     y, sr = load_audio(music, sr=None, duration=seconds, min_duration=1.0 / loaded.fps)
     feats = features(y, sr=sr, fps=loaded.fps, kind=loaded.music_features)
     g = _resolve_genre(genre, genre_checkpoint, y, sr, loaded.model)
-    options = DanceGenerationOptions(steps=steps, guidance=guidance, seed=seed,
-                                     window=None if loaded.kind == DANCE_EDGE_KIND else loaded.window)
     dance = generate_dance(loaded.model, loaded.normalizer, feats, fps=loaded.fps, genre=g, options=options,
                            progress=progress)
     return dance, loaded
