@@ -93,7 +93,7 @@ def render(
 
         load_audio(music, sr=None, duration=0.1)  # an unreadable song is named now, not at mux time
     track = _music(music, music_offset, 30.0)  # the offset's bounds; the track is made again at the motion's fps
-    dancer = load_dancer(motion, model=model, style=style)
+    dancer = load_dancer(motion, model=model, style=style, start=options.start, duration=options.duration)
     shot = load_camera(camera, fps=dancer.fps) if camera is not None else None
     track = _music(music, music_offset, dancer.fps)
     with progress_bar(f"rendering {output.name}", enabled=show_progress) as update:
@@ -129,7 +129,7 @@ def storyboard(
     check_output(output, force=force, inputs=inputs)
     for p in inputs:
         require_file(p, what="input")
-    dancer = load_dancer(motion, model=model, style=style)
+    dancer = load_dancer(motion, model=model, style=style, start=options.start, duration=options.duration)
     shot = load_camera(camera, fps=dancer.fps) if camera is not None else None
     result = render_storyboard(dancer, output, shot=shot, options=options, columns=columns, inputs=inputs)
     what = "shots" if camera is not None else "frames"

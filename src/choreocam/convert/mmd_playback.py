@@ -49,9 +49,11 @@ from choreocam.geometry.interpolation import (
     BoneKeys,
     CameraKeys,
     CameraSamples,
+    check_first_frame,
     frame_count,
     sample_bones,
     sample_camera,
+    sample_times,
 )
 from choreocam.geometry.rotations import (
     axis_angle_to_quaternion,
@@ -74,6 +76,7 @@ __all__ = [
     "camera_keys",
     "dcm_joint_positions",
     "ik_enabled",
+    "played_frames",
     "sample_camera_track",
     "warn_unmatched_bones",
 ]
@@ -136,16 +139,18 @@ def camera_keys(motion: VmdMotion) -> CameraKeys:
     )
 
 
-def ik_enabled(motion: VmdMotion, bone_names: list[str], n_frames: int, *, fps: float = MMD_FPS) -> np.ndarray:
+def ik_enabled(motion: VmdMotion, bone_names: list[str], n_frames: int, *, fps: float = MMD_FPS,
+               first_frame: int = 0) -> np.ndarray:
     """(F, B) bool: whether each bone's IK is on at each output frame, from the VMD IK section.
 
-    An IK key switches its bones from its frame on; before the first key every IK is on.
+    An IK key switches its bones from its frame on; before the first key every IK is on. Output
+    frame i is frame ``first_frame + i`` of the timeline (VMD time ``(first_frame + i) · 30 / fps``).
     """
+    times = sample_times(n_frames, fps, first_frame=first_frame)
     on = np.ones((n_frames, len(bone_names)), bool)
     if not motion.ik:
         return on
     lookup = {_field_bytes(n, 20): i for i, n in enumerate(bone_names)}
-    times = np.arange(n_frames) * (MMD_FPS / fps)
     for key in sorted(motion.ik, key=lambda k: k.frame):
         from_frame = times >= key.frame
         for raw, enabled in zip(key.bones["name"].tolist(), key.bones["enabled"].tolist(), strict=True):
@@ -562,6 +567,7 @@ class BakedMotion:
         world: (F, B, 4, 4) float32 bone world matrices (column vectors, right-handed).
         positions: (F, B, 3) float32 bone world positions (right-handed).
         unmatched_bones: names of bones the motion keys but the model lacks.
+        first_frame: the timeline frame of row 0 (a window baked from ``first_frame`` on; 0 for a whole bake).
     """
 
     fps: float
@@ -569,6 +575,7 @@ class BakedMotion:
     world: np.ndarray
     positions: np.ndarray
     unmatched_bones: list[str]
+    first_frame: int = 0
 
     @property
     def n_frames(self) -> int:
@@ -595,6 +602,26 @@ def warn_unmatched_bones(baked: BakedMotion, motion: object) -> None:
                       stacklevel=2)
 
 
+def _last_played_key(keys: BoneKeys) -> int:
+    matched = keys.bone >= 0
+    return int(keys.frame[matched].max()) if matched.any() else 0
+
+
+def played_frames(model: MmdModel, motion: VmdMotion, *, fps: float = MMD_FPS) -> int:
+    """Output frames of a whole bake of ``motion`` on ``model`` (VMD frames 0..the last key of a bone the model has).
+
+    What :func:`bake_motion` plays by default; it costs no playback, so a caller can bake a window of it.
+
+    Raises:
+        ConfigError: bad ``fps``, or a key past :data:`choreocam.core.limits.MAX_VMD_FRAME`.
+    """
+    check_fps(fps)
+    if len(motion.bones):
+        check_vmd_frame(int(motion.bones["frame"].max()), source=motion.source or "the motion")
+    keys, _ = bone_keys_for_model(motion, list(model.skeleton.names))
+    return frame_count(_last_played_key(keys), fps)
+
+
 def bake_motion(
     model: MmdModel,
     motion: VmdMotion,
@@ -602,6 +629,7 @@ def bake_motion(
     fps: float = MMD_FPS,
     n_frames: int | None = None,
     ik: bool = True,
+    first_frame: int = 0,
 ) -> BakedMotion:
     """Evaluate ``motion`` on ``model`` for every output frame (see the module docstring).
 
@@ -609,32 +637,37 @@ def bake_motion(
         model: the skeleton to drive (PMD or PMX, :func:`choreocam.formats.model.read_model`).
         motion: a motion VMD.
         fps: output frame rate.
-        n_frames: output frames; default covers VMD frames 0..the last bone key.
+        n_frames: output frames; default covers VMD frames 0..the last bone key (:func:`played_frames`),
+            from ``first_frame`` on (none when it is past the last key).
         ik: solve IK (on by default; the VMD IK section can still switch single bones off).
+        first_frame: bake a window: output frame i is frame ``first_frame + i`` of the timeline (VMD time
+            ``(first_frame + i) · 30 / fps``), equal to that frame of a whole bake; memory and time are those
+            of the window only.
 
     Raises:
         FormatError: the model's skeleton is inconsistent (bad parents, cycles, IK outside it).
-        ConfigError: bad ``fps`` or ``n_frames``.
+        ConfigError: bad ``fps``, ``n_frames`` or ``first_frame``, or a window over the memory budget.
     """
     source = motion.source or "the motion"
     check_fps(fps)
+    first_frame = check_first_frame(first_frame, fps)
     if len(motion.bones):
         _check_finite(motion.bones, ("position", "rotation"), source=source, what="bone key")
         check_vmd_frame(int(motion.bones["frame"].max()), source=source)
     sk = _Skeleton(model)
     keys, unmatched = bone_keys_for_model(motion, sk.names)
     if n_frames is None:
-        last = int(keys.frame[keys.bone >= 0].max()) if (keys.bone >= 0).any() else 0
-        n_frames = frame_count(last, fps)
+        n_frames = max(0, frame_count(_last_played_key(keys), fps) - first_frame)
     if isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 0:
         raise ConfigError(f"n_frames must be a whole number >= 0, got {n_frames!r}")
     n_frames = int(n_frames)
     # the working set: sampled keys, IK state and the float64 world matrices before the float32 copies
     check_memory(n_frames * sk.n * _BYTES_PER_BONE_FRAME, what=f"{source}: playing {n_frames} frames × {sk.n} bones")
-    samples = sample_bones(keys, sk.n, fps=fps, n_frames=n_frames)
+    samples = sample_bones(keys, sk.n, fps=fps, n_frames=n_frames, first_frame=first_frame)
     anim_q = np.ascontiguousarray(np.swapaxes(_project_fixed_axes(samples.rotation, sk), 0, 1))
     state = _State(sk, anim_q, np.ascontiguousarray(np.swapaxes(samples.translation, 0, 1)))
-    enabled = ik_enabled(motion, sk.names, n_frames, fps=fps) if ik else np.zeros((n_frames, sk.n), bool)
+    enabled = (ik_enabled(motion, sk.names, n_frames, fps=fps, first_frame=first_frame) if ik
+               else np.zeros((n_frames, sk.n), bool))
     every = slice(None)
     for b in sk.order.tolist():
         state.update(b, every)
@@ -649,7 +682,7 @@ def bake_motion(
     world = mmd_to_rh_matrix(world)
     return BakedMotion(fps=float(fps), bone_names=sk.names, world=world.astype(np.float32),
                        positions=np.ascontiguousarray(world[..., :3, 3]).astype(np.float32),
-                       unmatched_bones=unmatched)
+                       unmatched_bones=unmatched, first_frame=first_frame)
 
 
 # -- the 60 DCM joints ---------------------------------------------------------------------------

@@ -4,7 +4,9 @@ Conventions:
 
 * Time is measured in VMD frames (1/30 s). Output frame ``f`` at ``fps`` samples VMD time
   ``u = f · 30 / fps``; the output covers every VMD frame from 0 to the last key
-  (:func:`frame_count`). Values are returned exactly as stored in the keys (MMD left-handed
+  (:func:`frame_count`). A window of it starts at ``first_frame``: its output frame ``i`` is
+  frame ``first_frame + i`` of the whole timeline and equals it exactly, so a long motion can be
+  sampled a few frames at a time. Values are returned exactly as stored in the keys (MMD left-handed
   coordinates, radians, degrees); converting to right-handed is the caller's choice
   (:mod:`choreocam.geometry.coordinates`).
 * A curve is ``(x1, x2, y1, y2)`` in 0..127 (see :mod:`choreocam.formats.vmd`): the cubic
@@ -27,6 +29,7 @@ Conventions:
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass
 from typing import Literal
@@ -34,7 +37,7 @@ from typing import Literal
 import numpy as np
 
 from choreocam.core.errors import ConfigError
-from choreocam.core.limits import check_fps, check_vmd_frame
+from choreocam.core.limits import MAX_VMD_FRAME, check_fps, check_vmd_frame
 from choreocam.geometry.rotations import quaternion_slerp
 
 __all__ = [
@@ -45,6 +48,7 @@ __all__ = [
     "CameraSamples",
     "bezier_ease",
     "bezier_ease_reference",
+    "check_first_frame",
     "frame_count",
     "sample_bones",
     "sample_camera",
@@ -67,10 +71,33 @@ def frame_count(last_frame: float, fps: float = MMD_FPS) -> int:
     return int(math.floor(last_frame * fps / MMD_FPS + 1e-9)) + 1
 
 
-def sample_times(n_frames: int, fps: float = MMD_FPS) -> np.ndarray:
-    """VMD time (in 1/30 s frames) of output frames 0..n_frames−1: ``f · 30 / fps`` (float64)."""
+def sample_times(n_frames: int, fps: float = MMD_FPS, *, first_frame: int = 0) -> np.ndarray:
+    """VMD time (in 1/30 s frames) of output frames ``first_frame``..``first_frame + n_frames − 1``.
+
+    Frame ``f`` is at ``f · 30 / fps`` (float64), the same value whichever window it is sampled in.
+
+    Raises:
+        ConfigError: bad ``fps`` or ``first_frame`` (:func:`check_first_frame`).
+    """
     _check_fps(fps)
-    return np.arange(n_frames, dtype=np.float64) * (MMD_FPS / fps)
+    first_frame = check_first_frame(first_frame, fps)
+    return np.arange(first_frame, first_frame + n_frames, dtype=np.float64) * (MMD_FPS / fps)
+
+
+def check_first_frame(first_frame: object, fps: float = MMD_FPS) -> int:
+    """The first output frame of a window as an int: whole, ≥ 0, at most 10 hours in (as key frames are).
+
+    Raises:
+        ConfigError: not a whole number, negative, or past :data:`choreocam.core.limits.MAX_VMD_FRAME`.
+    """
+    ok = isinstance(first_frame, numbers.Integral) and not isinstance(first_frame, bool)
+    if not ok and isinstance(first_frame, numbers.Real) and not isinstance(first_frame, bool):
+        ok = math.isfinite(float(first_frame)) and float(first_frame) == int(first_frame)
+    limit = frame_count(MAX_VMD_FRAME, fps) - 1
+    if not ok or not 0 <= int(first_frame) <= limit:  # type: ignore[call-overload]
+        raise ConfigError(f"first_frame must be a whole number of frames in 0..{limit} (10 hours at {fps:g} fps), "
+                          f"got {first_frame!r}")
+    return int(first_frame)  # type: ignore[call-overload]
 
 
 def _check_fps(fps: float) -> None:
@@ -195,6 +222,7 @@ def sample_bones(
     *,
     fps: float = MMD_FPS,
     n_frames: int | None = None,
+    first_frame: int = 0,
 ) -> BoneSamples:
     """Sample bone keys with MMD semantics (see the module docstring), vectorized over frames and bones.
 
@@ -202,10 +230,16 @@ def sample_bones(
         keys: the keys, any order.
         n_bones: number of bones B of the output.
         fps: output frame rate.
-        n_frames: output frames; default covers VMD frames 0..last key (:func:`frame_count`).
+        n_frames: output frames; default covers VMD frames 0..last key (:func:`frame_count`), from
+            ``first_frame`` on (none when it is past the last key).
+        first_frame: the timeline frame of output frame 0 (output frame i samples VMD time
+            ``(first_frame + i) · 30 / fps``); the samples equal those frames of the whole timeline.
 
     Returns:
         :class:`BoneSamples` with (F, B, ...) arrays.
+
+    Raises:
+        ConfigError: keys of inconsistent shapes, a bone outside ``n_bones``, or a bad ``first_frame``.
     """
     bone_of_key = np.asarray(keys.bone, dtype=np.int64)
     n_keys = len(bone_of_key)
@@ -217,9 +251,10 @@ def sample_bones(
         raise ConfigError(f"BoneKeys.bone holds bone {bone_of_key.max()} but there are only {n_bones} bones")
     valid = np.nonzero(bone_of_key >= 0)[0]
     frames_all = np.asarray(keys.frame, dtype=np.int64)
+    first_frame = check_first_frame(first_frame, fps)
     if n_frames is None:
-        n_frames = frame_count(int(frames_all[valid].max()) if len(valid) else 0, fps)
-    u = sample_times(n_frames, fps)
+        n_frames = max(0, frame_count(int(frames_all[valid].max()) if len(valid) else 0, fps) - first_frame)
+    u = sample_times(n_frames, fps, first_frame=first_frame)
     translation = np.zeros((n_frames, n_bones, 3))
     rotation = np.zeros((n_frames, n_bones, 4))
     rotation[..., 3] = 1.0

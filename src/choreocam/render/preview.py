@@ -127,14 +127,19 @@ class RenderOptions:
 # -- dancers ---------------------------------------------------------------------------------------
 @dataclass
 class Dancer:
-    """Something to draw over time.
+    """Something to draw over time, possibly only a window of a longer motion.
+
+    Frame numbers (:meth:`pose`, :meth:`points_at`, :attr:`n_frames`) always count from the start of
+    the whole motion; the arrays hold its frames ``first_frame`` .. ``first_frame + len(points) − 1``.
 
     Attributes:
         asset: a :class:`MeshAsset` (with ``world`` bone matrices) or a :class:`SkeletonAsset`.
         fps: frame rate.
-        points: (F, J, 3) joint/bone positions (framing and tests).
+        points: (F, J, 3) joint/bone positions of the frames held (framing and tests).
         world: (F, B, 4, 4) bone world matrices for a mesh, else ``None``.
         name: for messages.
+        first_frame: the motion frame of ``points[0]`` (0 for a whole motion).
+        total_frames: frames of the whole motion (``None``: ``first_frame + len(points)``).
     """
 
     asset: MeshAsset | SkeletonAsset
@@ -142,14 +147,41 @@ class Dancer:
     points: np.ndarray
     world: np.ndarray | None = None
     name: str = ""
+    first_frame: int = 0
+    total_frames: int | None = None
+
+    def __post_init__(self) -> None:
+        held = int(self.points.shape[0])
+        total = self.first_frame + held if self.total_frames is None else self.total_frames
+        if held < 1 or self.first_frame < 0 or self.first_frame + held > total:
+            raise ConfigError(f"dancer {self.name!r}: frames {self.first_frame}..{self.first_frame + held - 1} "
+                              f"must be a non-empty part of the motion's {total} frames")
+        self.total_frames = int(total)
 
     @property
     def n_frames(self) -> int:
-        return int(self.points.shape[0])
+        """Frames of the whole motion (not only those held)."""
+        return int(self.total_frames)  # type: ignore[arg-type]
+
+    def _rows(self, frames: np.ndarray | int) -> np.ndarray:
+        """Rows of the held arrays for motion frames (clamped to the motion); refuses frames outside the window."""
+        f = np.clip(np.asarray(frames, dtype=np.int64), 0, self.n_frames - 1)
+        rows = f - self.first_frame
+        held = int(self.points.shape[0])
+        outside = (rows < 0) | (rows >= held)
+        if outside.any():
+            raise ConfigError(f"dancer {self.name!r} holds motion frames {self.first_frame}.."
+                              f"{self.first_frame + held - 1} only, not frame {int(f[outside].flat[0])}; "
+                              "load it with the start and duration that are rendered")
+        return rows
+
+    def points_at(self, frames: np.ndarray) -> np.ndarray:
+        """(..., J, 3) positions at motion frames ``frames`` (clamped to the motion)."""
+        return self.points[self._rows(frames)]
 
     def pose(self, frame: int) -> np.ndarray:
         """What :meth:`choreocam.render.gl.Renderer.render` takes for ``frame`` (clamped to the motion)."""
-        f = min(max(int(frame), 0), self.n_frames - 1)
+        f = int(self._rows(int(frame)))
         if isinstance(self.asset, MeshAsset):
             return skin_matrices(self.world[f], self.asset.rest)
         return self.asset.joints[f]
@@ -222,20 +254,28 @@ def _unit_scale(p: Path, arrays: dict[str, np.ndarray], joints: np.ndarray) -> f
     return 1.0
 
 
-def load_dancer(motion: PathLike, *, model: PathLike | None = None, style: str = "mesh") -> Dancer:
+def load_dancer(motion: PathLike, *, model: PathLike | None = None, style: str = "mesh", start: float = 0.0,
+                duration: float | None = None) -> Dancer:
     """A dancer from a motion VMD (on ``model``, default the mannequin) or a joint ``.npz``.
+
+    A VMD is played only over the excerpt that :class:`RenderOptions` with the same ``start`` and
+    ``duration`` (seconds) shows, so memory and time follow the excerpt, not the motion's length;
+    frame numbers still count from the motion's start (:class:`Dancer`). The defaults play it all.
 
     Raises:
         FormatError: unreadable files.
-        ConfigError: a bad style, or a model given with a joint file.
+        ConfigError: a bad style, start or duration, or a model given with a joint file.
     """
     from choreocam.convert.mannequin import build_mannequin
-    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, warn_unmatched_bones
+    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, played_frames, warn_unmatched_bones
     from choreocam.formats.model import read_model
     from choreocam.formats.vmd import read_vmd
 
     if style not in STYLES:
         raise ConfigError(f"style must be one of {', '.join(STYLES)}, got {style!r}")
+    check_seconds(start, name="start", allow_zero=True)
+    if duration is not None:
+        check_seconds(duration, name="duration")
     path = require_file(motion, what="motion file")
     if path.suffix.lower() == ".npz":
         if model is not None:
@@ -248,14 +288,20 @@ def load_dancer(motion: PathLike, *, model: PathLike | None = None, style: str =
     if vmd.is_camera_file():
         raise FormatError(f"{path}: this is a camera motion (no bone keys); pass it as the camera, not the dance")
     mmd_model = read_model(model) if model is not None else build_mannequin()
-    baked = bake_motion(mmd_model, vmd, fps=MMD_FPS)
+    total = played_frames(mmd_model, vmd, fps=MMD_FPS)
+    # the frames the excerpt can show, clamped to the motion as Dancer.pose clamps them (a camera may run longer)
+    first, stop = _excerpt(start, duration, MMD_FPS)
+    lo = min(first, total - 1)
+    hi = total if stop is None else max(lo + 1, min(stop, total))
+    baked = bake_motion(mmd_model, vmd, fps=MMD_FPS, first_frame=lo, n_frames=hi - lo)
     warn_unmatched_bones(baked, path)
+    window = {"name": path.name, "first_frame": lo, "total_frames": total}
     if style == "skeleton":
         joints = dcm_joint_positions(baked, warn=False)
         sk = SkeletonAsset(joints=joints, parents=np.asarray(DCM_PARENTS), fps=baked.fps, names=DCM_JOINTS)
-        return Dancer(asset=sk, fps=baked.fps, points=joints, name=path.name)
+        return Dancer(asset=sk, fps=baked.fps, points=joints, **window)
     asset = MeshAsset.from_model(mmd_model, texture_dir=Path(model).parent if model is not None else None)
-    return Dancer(asset=asset, fps=baked.fps, points=baked.positions, world=baked.world, name=path.name)
+    return Dancer(asset=asset, fps=baked.fps, points=baked.positions, world=baked.world, **window)
 
 
 # -- cameras ---------------------------------------------------------------------------------------
@@ -319,8 +365,7 @@ class _Overview:
     def __init__(self, dancer: Dancer, shot: Shot | None, first: int, end: int, aspect: float, *,
                  fov: float = 40.0) -> None:
         step = max(1, (end - first) // 300)
-        idx = np.arange(first, end, step).clip(0, dancer.n_frames - 1)
-        pts = [dancer.points[idx].reshape(-1, 3)]
+        pts = [dancer.points_at(np.arange(first, end, step)).reshape(-1, 3)]
         self.path = np.zeros((0, 2, 3), np.float32)
         if shot is not None:
             cam_idx = np.arange(first, end).clip(0, shot.n_frames - 1)
@@ -348,11 +393,17 @@ class _Overview:
         return ViewSpec(view=self.view, projection=self.projection, lines=lines, line_colours=colours)
 
 
+def _excerpt(start: float, duration: float | None, fps: float) -> tuple[int, int | None]:
+    """First frame and end frame (``None``: to the end) of an excerpt, before clamping to the motion."""
+    first = int(round(start * fps))
+    return first, (None if duration is None else first + max(1, int(round(duration * fps))))
+
+
 def _frame_range(options: RenderOptions, total: int, fps: float) -> tuple[int, int]:
-    first = int(round(options.start * fps))
+    first, stop = _excerpt(options.start, options.duration, fps)
     if first >= total:
         raise ConfigError(f"start {options.start:g} s is past the end of the motion ({total / fps:.2f} s)")
-    end = total if options.duration is None else min(total, first + max(1, int(round(options.duration * fps))))
+    end = total if stop is None else min(total, stop)
     return first, end
 
 
@@ -379,6 +430,7 @@ def _setup(dancer: Dancer, shot: Shot | None, options: RenderOptions) -> tuple[s
         raise ConfigError(f"view {view!r} needs a camera (--camera CAMERA.vmd)")
     total = max(dancer.n_frames, shot.n_frames if shot is not None else 0)
     first, end = _frame_range(options, total, dancer.fps)
+    dancer.points_at(np.array([first, end - 1]))  # a dancer loaded for another excerpt is refused before any work
     return view, first, end
 
 
