@@ -97,3 +97,16 @@ def test_limit_functions():
     check_memory(1 << 20, what="x")
     with pytest.raises(ConfigError, match="x needs about 1024.0 GiB"):
         check_memory(1 << 40, what="x")
+
+
+def test_running_out_of_memory_is_one_line(inputs, tmp_path):
+    """Within the bounds but past the machine (here a 1-GiB address-space cap): one line, exit 2, nothing written."""
+    m = read_vmd(inputs.camera)
+    m.cameras["frame"][-1] = 1_000_000
+    long_camera = tmp_path / "long.vmd"
+    write_vmd(m, long_camera)
+    out = tmp_path / "samples.npz"
+    r = run_cli(["camera", "sample", str(long_camera), "--fps", "240", "-o", str(out)], memory=1 << 30)
+    assert r.returncode == 2
+    assert "out of memory" in one_line_error(r.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.vmd"]
