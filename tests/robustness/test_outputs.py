@@ -195,3 +195,9 @@ def test_mannequin_is_written_as_pmx_only(tmp_path, capsys):
 def test_camera_vmd_refused_by_motion_bake(inputs, tmp_path, capsys):
     assert main(["motion", "bake", "--motion", str(inputs.camera), "-o", str(tmp_path / "j.npz")]) == 2
     assert "no bone keys" in one_line_error(capsys.readouterr().err) and not list(tmp_path.iterdir())
+
+
+def test_dev_stdout_is_written_through_when_piped(inputs):
+    r = run_cli(["vmd", "dump", str(inputs.dance), "-o", "/dev/stdout"])
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("{") and '"bones"' in r.stdout

@@ -105,8 +105,18 @@ def new_file_mode() -> int:
 
 
 def _real(path: Path) -> Path:
-    """The file a write to ``path`` lands in: a symbolic link's target (followed to its end), else ``path``."""
-    return Path(os.path.realpath(path)) if path.is_symlink() else path
+    """The file a write to ``path`` lands in: a symbolic link's target (followed to its end), else ``path``.
+
+    A link to a device or pipe (``/dev/stdout`` when the output is piped) stays the link: it is written through.
+    """
+    if not path.is_symlink():
+        return path
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode) and not stat.S_ISDIR(os.stat(path).st_mode):
+            return path
+    except OSError:
+        pass
+    return Path(os.path.realpath(path))
 
 
 def _kind(mode: int) -> str:
@@ -119,6 +129,13 @@ def _kind(mode: int) -> str:
 
 def _write_through(mode: int) -> bool:
     return stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)
+
+
+def _stream_name(path: Path) -> bool:
+    """``/dev/stdout``, ``/dev/fd/3``, ``/proc/self/fd/1``...: a stream the shell opened, written through as it is
+    (even when the shell redirected it to a regular file, which it created before choreocam started)."""
+    text = os.path.abspath(path)
+    return text in ("/dev/stdout", "/dev/stderr") or text.startswith(("/dev/fd/", "/proc/self/fd/"))
 
 
 def _describe(err: OSError) -> str:
@@ -154,6 +171,8 @@ def check_output(path: PathLike, *, force: bool = False, inputs: Iterable[PathLi
         WriteError: its folder cannot be written into.
     """
     p = Path(path)
+    if _stream_name(p):
+        return p
     ensure_distinct(p, *[i for i in inputs if i is not None])
     real = _real(p)
     try:
@@ -216,7 +235,7 @@ def temp_beside(dest: PathLike, *, suffix: str = ".tmp") -> Path:
     d = Path(dest)
     real = _real(d)
     folder = real.parent if str(real.parent) else Path(".")
-    through = real.exists() and _write_through(os.stat(real).st_mode)
+    through = real.exists() and (_write_through(os.stat(real).st_mode) or _stream_name(d))
     if not through and not folder.is_dir():
         raise UsageError(f"{d}: output folder {folder} does not exist")
     try:
@@ -242,7 +261,7 @@ def commit_temp(tmp: PathLike, dest: PathLike) -> Path:
             st = os.stat(real)
         except FileNotFoundError:
             st = None
-        if st is not None and _write_through(st.st_mode):
+        if st is not None and (_write_through(st.st_mode) or _stream_name(d)):
             with open(t, "rb") as src, open(real, "wb") as dst:
                 shutil.copyfileobj(src, dst, 1 << 20)
             t.unlink()
@@ -281,7 +300,7 @@ def atomic_write(path: PathLike, write: Callable[[IO[bytes]], None]) -> Path:
         st = None
     except OSError as err:
         raise WriteError(f"{dest}: cannot write: {_describe(err)}") from None
-    if st is not None and _write_through(st.st_mode):
+    if st is not None and (_write_through(st.st_mode) or _stream_name(dest)):
         try:
             with open(real, "wb") as fh:
                 write(fh)
