@@ -45,7 +45,7 @@ def test_frame_times_and_feature_rate():
     np.testing.assert_array_equal(frame_times(4, 30), np.arange(4) / 30)
     assert feature_rate(30) == 15360 and isinstance(feature_rate(30), int) and feature_rate(60) == 30720
     assert feature_rate(29.97) == pytest.approx(29.97 * 512)
-    with pytest.raises(ConfigError, match="fps must be a positive number"):
+    with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\]"):
         feature_rate(0)
     with pytest.raises(ConfigError, match="non-negative integer"):
         frame_times(-1, 30)
@@ -177,8 +177,10 @@ def test_bad_inputs():
         music_features(bad, sr=SR, fps=30, kind="fact35")
     with pytest.raises(ConfigError, match="start_bpm must be a positive"):
         music_features(y, sr=SR, fps=30, kind="fact35", start_bpm=0)
-    with pytest.raises(ConfigError, match="fps must be a positive"):
+    with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\]"):
         music_features(y, sr=SR, fps=-30, kind="fact35")
+    with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\], .* got 1000"):
+        music_features(y, sr=SR, fps=1000, kind="fact35")  # 512 kHz audio: refused before any allocation
     with pytest.raises(ConfigError, match=r"fact35 features failed .* at 5 fps"):
         music_features(y, sr=SR, fps=5, kind="fact35")  # 2560 Hz: too low for a 7-octave chroma
 
