@@ -179,7 +179,7 @@ def test_bad_inputs():
         music_features(y, sr=SR, fps=30, kind="fact35", start_bpm=0)
     with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\]"):
         music_features(y, sr=SR, fps=-30, kind="fact35")
-    with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\], .* got 1000"):
+    with pytest.raises(ConfigError, match=r"fps must be a frame rate in \(0, 240\] frames per second, got 1000"):
         music_features(y, sr=SR, fps=1000, kind="fact35")  # 512 kHz audio: refused before any allocation
     with pytest.raises(ConfigError, match=r"fact35 features failed .* at 5 fps"):
         music_features(y, sr=SR, fps=5, kind="fact35")  # 2560 Hz: too low for a 7-octave chroma
