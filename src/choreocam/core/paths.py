@@ -146,6 +146,16 @@ def _describe(err: OSError) -> str:
     return err.strerror or str(err)
 
 
+def _stat(real: Path, shown: Path) -> os.stat_result | None:
+    """``os.stat(real)``, ``None`` when nothing is there; any other failure is a WriteError naming ``shown``."""
+    try:
+        return os.stat(real)
+    except FileNotFoundError:
+        return None
+    except OSError as err:
+        raise WriteError(f"{shown}: cannot write: {_describe(err)}") from None
+
+
 def _probe_folder(dest: Path, folder: Path) -> None:
     try:
         fd, name = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".probe", dir=folder)
@@ -175,12 +185,7 @@ def check_output(path: PathLike, *, force: bool = False, inputs: Iterable[PathLi
         return p
     ensure_distinct(p, *[i for i in inputs if i is not None])
     real = _real(p)
-    try:
-        st = os.stat(real)
-    except FileNotFoundError:
-        st = None
-    except OSError as err:
-        raise WriteError(f"{p}: cannot use as {what}: {_describe(err)}") from None
+    st = _stat(real, p)
     if st is not None:
         if _write_through(st.st_mode):
             return p  # /dev/null, a FIFO: written through, nothing is replaced
@@ -294,12 +299,7 @@ def atomic_write(path: PathLike, write: Callable[[IO[bytes]], None]) -> Path:
     """
     dest = Path(path)
     real = _real(dest)
-    try:
-        st = os.stat(real)
-    except FileNotFoundError:
-        st = None
-    except OSError as err:
-        raise WriteError(f"{dest}: cannot write: {_describe(err)}") from None
+    st = _stat(real, dest)
     if st is not None and (_write_through(st.st_mode) or _stream_name(dest)):
         try:
             with open(real, "wb") as fh:
