@@ -1,10 +1,11 @@
 """Does the camera model learn? The ``tiny`` denoiser trained a few CPU minutes on a synthetic DCM dataset
-against the same network untrained, on the held-out pieces (slow: ~5 minutes on 2 cores).
+against the same network untrained, on the held-out pieces (``pytest -m learning``: ~5 minutes on 2 cores;
+its small version in CI is tests/training/test_small_learning.py).
 
 The synthetic cameras are the classical director's (cuts on beats, shot sizes, framing the dancer), so a
 model that learned something moves and frames like them: FID_k (camera motion) and FID_s (shot
 composition) fall well below the untrained network's. The table is printed with the ground-truth row
-(``pytest -m slow -s``).
+(``pytest -m learning -s``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 import torch
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
+pytestmark = [pytest.mark.learning, pytest.mark.timeout(1800)]
 
 
 def test_tiny_denoiser_beats_the_untrained_one_on_held_out_pieces(tmp_path: Path) -> None:

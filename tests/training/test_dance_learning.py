@@ -1,4 +1,5 @@
-"""Does EnchantDance learn? (issue 10 §6) — slow checks on a synthetic AIST++-layout dataset (issue 7).
+"""Does EnchantDance learn? (issue 10 §6) — full-size learning checks (``-m learning``, not in CI) on a
+synthetic AIST++-layout dataset (issue 7).
 
 Module fixtures train, on CPU, two tiny Dance VAEs on the same data (``vae_experiment``: the time-local latent
 the generation model uses; ``paper_vae_experiment``: the paper's global latent) and, on the first, the tiny
@@ -102,9 +103,10 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-# The VAE, BAS and genre checks of the latent model run in CI's slow suite (two VAEs ~8 min each, the denoiser
-# ~9 min). The EDGE baseline's BAS check does not pass robustly at CPU budgets: it is marked open_issue
-# (``pytest -m open_issue``).
+# The VAE, BAS and genre checks of the latent model are full-size learning runs (two VAEs ~8 min each, the
+# denoiser ~9 min on 2 cores): ``pytest -m learning``, not in CI, whose small versions are
+# tests/training/test_small_learning.py. The EDGE baseline's BAS check does not pass robustly at CPU budgets: it is
+# marked open_issue (``pytest -m open_issue``).
 pytestmark = [pytest.mark.timeout(3600)]
 
 SEED = 0
@@ -360,7 +362,7 @@ def experiment(vae_experiment, tmp_path_factory):
     return run_generation_experiment(tmp_path_factory.mktemp("dance_latent"), vae_experiment)
 
 
-@pytest.mark.slow
+@pytest.mark.learning
 @pytest.mark.parametrize("which", ["paper_vae_experiment", "vae_experiment"])
 def test_vae_reconstructs_held_out_windows(which, request):
     e = request.getfixturevalue(which)
@@ -389,7 +391,7 @@ def test_edge_baseline_follows_its_songs_beats(edge_experiment):
     assert b["gen_own"] > b["gen_shuffled"] + EDGE_MARGIN
 
 
-@pytest.mark.slow
+@pytest.mark.learning
 def test_generated_dances_follow_their_songs_beats(experiment):
     b = experiment["bas"]
     print(f"\n{experiment['n_test']} held-out windows × {len(GENRES) + 1} (every genre and the null genre); "
@@ -399,7 +401,7 @@ def test_generated_dances_follow_their_songs_beats(experiment):
     assert b["gen_own"] > b["gen_shuffled"] + BAS_MARGIN
 
 
-@pytest.mark.slow
+@pytest.mark.learning
 def test_genre_condition_produces_the_genres_vocabulary(experiment):
     r = experiment["genre"]
     print(f"\n[genre] classifier: train acc {r['train_acc']:.3f}, GT held-out acc {r['gt_test_acc']:.3f} (GT row)")
