@@ -278,3 +278,61 @@ def test_check_names_every_broken_file(dataset_root):
     assert "crossmodal_test.txt: split file does not exist" in text
     assert "NOT usable" in report.summary()
     assert not check_aistpp(root / "nowhere").ok
+
+
+def test_a_motion_only_folder_is_usable_for_motion_work(dataset_root):
+    import shutil
+
+    root, _ = dataset_root
+    shutil.rmtree(root / "music")
+    report = check_aistpp(root)
+    assert report.ok and report.usable_for == "motion work (no music)", report.summary()
+    assert "usable for motion work" in report.summary()
+    c = report.counts
+    assert c["files"] == 5 and c["ignored"] == 1 and c["used"] == 4 and c["usable_train"] == 4
+    assert c["windows_edge_train"] == c["music_files"] == "needs music"
+    songs = [w for w in report.warnings if "no music folder" in w]
+    assert len(songs) == 1 and "3 AIST Dance DB songs" in songs[0] and not any(".wav" in e for e in report.errors)
+
+
+def test_wavs_folder_and_the_ignore_list_beside_the_splits(dataset_root):
+    root, _ = dataset_root
+    (root / "music").rename(root / "wavs")
+    (root / "ignore_list.txt").rename(root / "splits" / "ignore_list.txt")  # where EDGE ships it
+    report = check_aistpp(root)
+    assert report.ok and report.usable_for is None, report.summary()
+    assert report.counts["music_files"] == 3 and report.counts["ignored"] == 1 and report.counts["usable_train"] == 4
+    assert IGNORED not in aistpp_sequences(root, "train")
+    assert AistppWindowDataset(root, split="test").music_dir == root / "wavs"
+
+
+def test_an_unreadable_motion_on_the_ignore_list_is_ignored_not_an_error(dataset_root):
+    root, _ = dataset_root
+    write_aistpp_motion(root / "motions" / f"{IGNORED}.pkl", smpl_poses=np.zeros((4, 72)),
+                        smpl_trans=np.zeros((4, 3)), smpl_scaling=np.array([1.0]))
+    raw = pickle.loads((root / "motions" / f"{IGNORED}.pkl").read_bytes())
+    raw["smpl_scaling"] = np.array([-296.7])  # as gBR_sFM_cAll_d04_mBR4_ch07 of the release
+    (root / "motions" / f"{IGNORED}.pkl").write_bytes(pickle.dumps(raw))
+    report = check_aistpp(root)
+    assert report.ok, report.summary()
+    assert report.counts["files"] == 5 and report.counts["motions"] == 4 and report.counts["ignored"] == 1
+    assert report.counts["used"] == 4
+    assert any(w.startswith("ignored (on the ignore list), not read:") and "smpl_scaling" in w
+               for w in report.warnings)
+    # the same file off the ignore list is an error
+    (root / "ignore_list.txt").write_text("")
+    assert any("smpl_scaling" in e for e in check_aistpp(root).errors)
+
+
+@pytest.mark.data
+def test_real_aistpp_folder_counts():
+    """$CHOREOCAM_AISTPP: the AIST++ annotations (motions/, splits/ as EDGE has them): 1,408 files, 45 ignored,
+    1,363 used."""
+    folder = os.environ.get("CHOREOCAM_AISTPP")
+    if not folder:
+        pytest.skip("set CHOREOCAM_AISTPP to the AIST++ annotation folder")
+    report = check_aistpp(folder)
+    assert report.ok, report.summary()
+    c = report.counts
+    assert (c["files"], c["ignored"], c["used"]) == (1408, 45, 1363), c
+    assert (c["usable_train"], c["usable_test"]) == (952, 20), c

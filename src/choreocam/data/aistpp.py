@@ -5,9 +5,10 @@ Layout read here (nothing is downloaded)::
     <root>/motions/<seq_name>.pkl               one pickle per sequence: smpl_poses (N, 72), smpl_trans (N, 3),
                                                 smpl_scaling (1,), [smpl_loss]; 60 fps, y-up
     <root>/splits/crossmodal_train.txt          one sequence name per line (also _val, _test)
-    <root>/ignore_list.txt                      sequences with bad fits, excluded from every split
+    <root>/ignore_list.txt                      sequences with bad fits, excluded from every split (or
+                                                ``<root>/splits/ignore_list.txt``, as EDGE ships it)
     <music_dir>/<music_id>.wav                  AIST Dance DB music, e.g. mBR0.wav; ``music_dir`` defaults to
-                                                ``<root>/music`` (the music is a separate download)
+                                                ``<root>/music`` or ``<root>/wavs`` (a separate download)
 
 Pickles are read with :mod:`choreocam.formats.safe_pickle` (a pickle naming anything but numpy
 arrays and plain containers is refused without executing anything). The translation in metres is
@@ -68,6 +69,10 @@ __all__ = [
     "AistppWindowDataset",
     "DanceBatch",
     "DanceWindow",
+    "MUSIC_FOLDERS",
+    "NEEDS_MUSIC",
+    "aistpp_ignore_file",
+    "aistpp_music_dir",
     "aistpp_music_path",
     "aistpp_sequences",
     "aistpp_window_count",
@@ -86,7 +91,10 @@ AISTPP_SPLITS = ("train", "val", "test")
 _MOTIONS = "motions"
 _SPLITS = "splits"
 _IGNORE = "ignore_list.txt"
-_MUSIC = "music"
+#: Names of the music folder inside an AIST++ folder, in the order they are looked for.
+MUSIC_FOLDERS = ("music", "wavs")
+#: What a music-dependent count of :func:`check_aistpp` reads when the folder has no music.
+NEEDS_MUSIC = "needs music"
 _KEYS = ("smpl_poses", "smpl_trans", "smpl_scaling")
 
 
@@ -244,6 +252,24 @@ def _split_file(root: Path, split: str) -> Path:
     return root / _SPLITS / f"crossmodal_{split}.txt"
 
 
+def aistpp_ignore_file(root: PathLike) -> Path | None:
+    """The ignore list: ``<root>/ignore_list.txt``, or ``<root>/splits/ignore_list.txt`` as EDGE ships it; ``None``
+    when there is none."""
+    for path in (Path(root) / _IGNORE, Path(root) / _SPLITS / _IGNORE):
+        if path.is_file():
+            return path
+    return None
+
+
+def aistpp_music_dir(root: PathLike) -> Path:
+    """The music folder of an AIST++ folder: ``<root>/music`` or ``<root>/wavs`` (EDGE's and the AIST++ tools'
+    name), the first that exists; ``<root>/music`` when neither does."""
+    for name in MUSIC_FOLDERS:
+        if (Path(root) / name).is_dir():
+            return Path(root) / name
+    return Path(root) / MUSIC_FOLDERS[0]
+
+
 def aistpp_sequences(root: PathLike, split: str, *, apply_ignore: bool = True) -> list[str]:
     """Sequence names of ``crossmodal_<split>.txt``, in file order, minus the ignore list.
 
@@ -253,8 +279,9 @@ def aistpp_sequences(root: PathLike, split: str, *, apply_ignore: bool = True) -
     """
     root = Path(root)
     names = read_name_list(_split_file(root, split))
-    if apply_ignore and (root / _IGNORE).is_file():
-        ignored = set(read_name_list(root / _IGNORE))
+    ignore_file = aistpp_ignore_file(root)
+    if apply_ignore and ignore_file is not None:
+        ignored = set(read_name_list(ignore_file))
         names = [n for n in names if n not in ignored]
     return names
 
@@ -450,7 +477,7 @@ class AistppWindowDataset(Dataset):
     ) -> None:
         self.root = Path(root)
         self.protocol = _protocol(protocol)
-        self.music_dir = Path(music_dir) if music_dir is not None else self.root / _MUSIC
+        self.music_dir = Path(music_dir) if music_dir is not None else aistpp_music_dir(self.root)
         if music_kind is not None:
             check_kind(music_kind)
             feature_fn = feature_fn or _default_feature_fn(music_kind)
@@ -521,50 +548,66 @@ def _check_features(features: np.ndarray, source: Path) -> np.ndarray:
 def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckReport:
     """Validate an AIST++ annotation folder without training on it (``choreocam data check --layout aistpp``).
 
-    Reads every motion pickle (restricted unpickler), the split and ignore files and every wav
-    that a split sequence needs. Errors (dataset unusable): missing ``motions/`` or train/test
-    split file, a split sequence whose motion or music is missing, a name that does not parse,
-    a pickle that is refused or malformed, or a wav that does not decode. Warnings: no val split
-    (EDGE ships none), motions in no split, ignore-list names that are not motions, music shorter
-    than its motion (windows are cut at the end of the music).
+    Reads every motion pickle (restricted unpickler), the split and ignore files (:func:`aistpp_ignore_file`) and
+    every wav that a split sequence needs. Errors (dataset unusable): missing ``motions/`` or train/test split
+    file, a split sequence whose motion is missing, a name that does not parse, a pickle that is refused or
+    malformed (unless the sequence is on the ignore list: it is reported as ignored), songs missing from a music
+    folder (one line), or a wav that does not decode. Warnings: no val split (EDGE ships none), motions in no
+    split, ignore-list names that are not motions, music shorter than its motion (windows are cut at the end of
+    the music).
 
-    Counts: ``motions``, ``minutes`` (of motion), ``music_files``, ``split_<s>`` and
-    ``usable_<s>`` (after the ignore list), ``ignored``, and ``windows_<protocol>_<s>`` for both
-    protocols.
+    A folder without music (no ``music/`` nor ``wavs/``: the annotations are released without the AIST Dance DB
+    songs) is **usable for motion work** (``report.usable_for``): motion counts as usual, the music-dependent
+    counts (windows, music files) read ``"needs music"``, and the missing songs are one warning line.
+
+    Counts: ``files`` (pickles in ``motions/``), ``motions`` (those that read), ``ignored`` (on the ignore list),
+    ``used`` (readable and not ignored), ``minutes`` (of the used motion), ``music_files``, ``split_<s>`` and
+    ``usable_<s>`` (after the ignore list), and ``windows_<protocol>_<s>`` for both protocols.
 
     Args:
         root: the annotation folder.
-        music_dir: folder of the wavs; default ``<root>/music``.
+        music_dir: folder of the wavs; default :func:`aistpp_music_dir`.
     """
     root = Path(root)
     report = CheckReport("aistpp", root)
     if not root.is_dir():
         report.error(f"{root}: not a folder")
         return report
-    music_root = Path(music_dir) if music_dir is not None else root / _MUSIC
+    music_root = Path(music_dir) if music_dir is not None else aistpp_music_dir(root)
+    has_music = music_root.is_dir()
+    ignore_file = aistpp_ignore_file(root)
+    ignored: set[str] = set(read_name_list(ignore_file)) if ignore_file is not None else set()
+    if ignore_file is None:
+        report.warn(f"{root / _IGNORE}: no ignore list (nor in {_SPLITS}/); every split sequence is used")
     motions_dir = root / _MOTIONS
+    files: list[Path] = []
     frames: dict[str, int] = {}
     if not motions_dir.is_dir():
         report.error(f"{motions_dir}: motions folder does not exist")
     else:
-        for path in sorted(motions_dir.glob("*.pkl")):
+        files = sorted(motions_dir.glob("*.pkl"))
+        for path in files:
             try:
                 parse_aistpp_name(path.stem)
                 frames[path.stem] = read_aistpp_motion(path).n_frames
             except ChoreocamError as err:
-                report.error(str(err) if str(path) in str(err) else f"{path}: {err}")
-    ignored: set[str] = set()
-    if (root / _IGNORE).is_file():
-        ignored = set(read_name_list(root / _IGNORE))
-        for name in sorted(ignored - set(frames)):
-            report.warn(f"{root / _IGNORE}: {name} is not in motions/")
-    else:
-        report.warn(f"{root / _IGNORE}: no ignore list; every split sequence is used")
+                message = str(err) if str(path) in str(err) else f"{path}: {err}"
+                if path.stem in ignored:
+                    report.warn(f"ignored (on the ignore list), not read: {message}")
+                else:
+                    report.error(message)
+    stems = {p.stem for p in files}
+    for name in sorted(ignored - stems):
+        report.warn(f"{ignore_file}: {name} is not in motions/")
+    used = {n: f for n, f in frames.items() if n not in ignored}
+    report.counts["files"] = len(files)
     report.counts["motions"] = len(frames)
-    report.counts["minutes"] = round(sum(frames.values()) / AISTPP_FPS / 60.0, 3)
-    report.counts["ignored"] = len(ignored)
+    report.counts["ignored"] = len(ignored & stems)
+    report.counts["used"] = len(used)
+    report.counts["minutes"] = round(sum(used.values()) / AISTPP_FPS / 60.0, 3)
     in_split: set[str] = set()
     durations: dict[str, float | None] = {}
+    missing_songs: set[str] = set()
     for split in AISTPP_SPLITS:
         path = _split_file(root, split)
         if not path.is_file():
@@ -587,6 +630,9 @@ def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckR
                     report.error(f"{motions_dir / (name + '.pkl')}: motion of {split} sequence {name} does not exist")
                 continue
             wav = music_root / f"{music_id}.wav"
+            if not has_music or not wav.is_file():
+                missing_songs.add(wav.name)
+                continue
             if music_id not in durations:
                 durations[music_id] = _check_wav(wav, report)
             seconds = durations[music_id]
@@ -598,9 +644,17 @@ def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckR
             for proto in AISTPP_PROTOCOLS:
                 totals[proto] += aistpp_window_count(frames[name], protocol=proto, audio_seconds=seconds)
         for proto, total in totals.items():
-            report.counts[f"windows_{proto}_{split}"] = total
-    report.counts["music_files"] = sum(1 for d in durations.values() if d is not None)
-    stray = sorted(set(frames) - in_split)
+            report.counts[f"windows_{proto}_{split}"] = total if has_music else NEEDS_MUSIC
+    report.counts["music_files"] = sum(1 for d in durations.values() if d is not None) if has_music else NEEDS_MUSIC
+    if missing_songs:
+        shown = ", ".join(sorted(missing_songs)[:4]) + (", …" if len(missing_songs) > 4 else "")
+        if has_music:
+            report.error(f"{music_root}: {len(missing_songs)} songs the splits need are missing ({shown})")
+        else:
+            report.warn(f"{root}: no music folder (music/ or wavs/): the {len(missing_songs)} AIST Dance DB songs "
+                        f"the splits need ({shown}) are a separate download; windows and music features need them")
+            report.usable_for = "motion work (no music)"
+    stray = sorted(set(frames) - in_split - ignored)
     if stray:
         report.warn(f"{motions_dir}: {len(stray)} motion(s) in no split, e.g. {stray[0]}")
     return report

@@ -24,6 +24,7 @@ class CheckReport:
         counts: named counts and totals (files, sequences, minutes, windows, …), JSON-able values.
         errors: problems that make the dataset unusable, each naming the file and what is wrong.
         warnings: problems that do not (e.g. files on the ignore list, extra files).
+        usable_for: when set, the folder is usable only for this (e.g. ``"motion work (no music)"``).
     """
 
     layout: str
@@ -31,6 +32,7 @@ class CheckReport:
     counts: dict[str, Any] = field(default_factory=dict)
     errors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    usable_for: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -44,7 +46,10 @@ class CheckReport:
 
     def summary(self, *, limit: int = 20) -> str:
         """Human-readable lines: the verdict, the counts, then up to ``limit`` errors and warnings each."""
-        verdict = "usable" if self.ok else f"NOT usable: {len(self.errors)} error(s)"
+        if not self.ok:
+            verdict = f"NOT usable: {len(self.errors)} error(s)"
+        else:
+            verdict = "usable" if self.usable_for is None else f"usable for {self.usable_for}"
         lines = [f"{self.root} ({self.layout}): {verdict}"]
         lines += [f"  {k}: {v}" for k, v in self.counts.items()]
         for title, items in (("error", self.errors), ("warning", self.warnings)):
@@ -55,5 +60,6 @@ class CheckReport:
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"layout": self.layout, "root": str(self.root), "ok": self.ok, "counts": self.counts,
+        return {"layout": self.layout, "root": str(self.root), "ok": self.ok, "usable_for": self.usable_for,
+                "counts": self.counts,
                 "errors": list(self.errors), "warnings": list(self.warnings)}
