@@ -12,10 +12,11 @@ import pytest
 from choreocam.core.errors import FormatError
 from choreocam.data.aistpp import write_aistpp_motion, write_aistpp_splits
 from choreocam.data.dcm_build import camera_centric_arrays
-from choreocam.evaluation.suite import GT_LABEL
+from choreocam.evaluation.suite import GT_LABEL, markdown_table
 from choreocam.formats.vmd import CAMERA_KEY_DTYPE, VmdMotion, encode_camera_curves, write_vmd
 from choreocam.geometry.interpolation import sample_camera
 from choreocam.pipelines.evaluate import (
+    derived_val_names,
     evaluate_camera_dirs,
     evaluate_camera_runs,
     evaluate_dance_dirs,
@@ -270,3 +271,28 @@ def test_bas_with_music(aist: Path, tmp_path: Path) -> None:
     (music / "mPO1.wav").unlink()
     with pytest.raises(FormatError, match=r"mPO1\.wav: music file is missing"):
         evaluate_dance_dirs(pred, aist, music_dir=music, beat_source="tracker", plots=False)
+
+
+def test_bailando_gt_row_without_a_val_file_derives_it_and_says_so(aist: Path, tmp_path: Path) -> None:
+    import shutil
+
+    root = tmp_path / "aist"
+    shutil.copytree(aist, root)
+    for name in _TEST:  # the _ch01 takes of the test dances: FACT's val split
+        take = name.replace("_ch02", "_ch01")
+        shutil.copyfile(root / "motions" / f"{name}.pkl", root / "motions" / f"{take}.pkl")
+    pred = tmp_path / "npz"
+    pred.mkdir()
+    for name in _TEST:
+        np.savez(pred / f"{name}.npz", joints=_gt_joints(root, name), fps=60.0, up="y")
+    with pytest.warns(UserWarning, match=r"crossmodal_val.txt is missing: the val split is derived .* 2 dances"):
+        rep = evaluate_dance_dirs(pred, root, protocol="bailando", plots=False)
+    assert rep.counts["gt_test_sequences"] == 4  # test + derived val, as Bailando's 40-dance GT row
+    assert "derived from the test list by FACT's rule" in rep.description
+    assert "derived from the test list" in markdown_table(rep)
+    g = rep.rows[GT_LABEL]
+    assert g["Div_k"] is not None and rep.extras[GT_LABEL]["Div_k_reference"] is not None
+    (root / "splits" / "crossmodal_val.txt").write_text(_TEST[0].replace("_ch02", "_ch01") + "\n")
+    rep = evaluate_dance_dirs(pred, root, protocol="bailando", plots=False)
+    assert rep.counts["gt_test_sequences"] == 3 and "derived" not in rep.description
+    assert derived_val_names(["a_ch02", "b_ch01"]) == ["a_ch01"]

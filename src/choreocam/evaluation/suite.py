@@ -547,10 +547,14 @@ def evaluate_dance(
 
     Args:
         pred: generated dances: :class:`DanceSequence` or (T, 24, 3) arrays (at ``fps``, ``up``).
-        gt: the FID reference set (Bailando: every AIST++ sequence); its Div is the GT row's.
+        gt: the FID reference set (Bailando: every AIST++ sequence). Its own diversity is reported as the GT
+            row's extras ``Div_k_reference`` / ``Div_g_reference``, and as the GT row's Div when ``gt_test`` is
+            not given.
         protocol: a name of :data:`DANCE_PROTOCOLS` or a :class:`DanceProtocol`.
         gt_test: the ground-truth dances of the evaluated music, processed like ``pred``: the GT
-            row's FID/BAS/PFC (without it, the GT row's FID is empty and its BAS/PFC come from ``gt``).
+            row's FID/Div/BAS/PFC, as the published GT rows are computed (Bailando's 8.19 / 7.45 are the
+            diversity of its 40 test + val dances); without it, the GT row's FID is empty and its Div/BAS/PFC
+            come from ``gt``.
         fps, up: frame rate and up axis of plain arrays in the three sets.
         label: the prediction row's label.
         extras: add ``dance_extras`` (foot skating, freezing, jitter) per row.
@@ -590,11 +594,14 @@ def evaluate_dance(
             "PFC": _nanmean(s.pfc, _PFC_SCALE),
         }
 
-    gt_row = row(t_set if t_set is not None else g_set, fid=t_set is not None, div_set=g_set)
+    gt_set = t_set if t_set is not None else g_set
+    gt_row = row(gt_set, fid=t_set is not None, div_set=gt_set)
     rows = {GT_LABEL: gt_row, label: row(p_set, fid=True, div_set=p_set)}
-    extra_rows: dict[str, dict[str, float | None]] = {}
+    reference_div = {"Div_k_reference": average_pairwise_distance(g_set.kinetic, reference=g_set.kinetic),
+                     "Div_g_reference": average_pairwise_distance(g_set.geometric, reference=g_set.geometric)}
+    extra_rows: dict[str, dict[str, float | None]] = {GT_LABEL: dict(reference_div)}
     if extras:
-        extra_rows = {GT_LABEL: _dance_extras(t_set or g_set, proto), label: _dance_extras(p_set, proto)}
+        extra_rows = {GT_LABEL: {**_dance_extras(gt_set, proto), **reference_div}, label: _dance_extras(p_set, proto)}
     counts = {"pred_sequences": p_set.n_sequences, "pred_samples": len(p_set.kinetic),
               "gt_sequences": g_set.n_sequences, "gt_samples": len(g_set.kinetic)}
     if t_set is not None:

@@ -67,6 +67,7 @@ from choreocam.evaluation.suite import (
 
 __all__ = [
     "BEAT_SOURCES",
+    "derived_val_names",
     "evaluate_camera_dirs",
     "evaluate_camera_runs",
     "evaluate_dance_dirs",
@@ -673,6 +674,13 @@ def _music_id(name: str) -> str | None:
     return m2.group(0) if m2 else None
 
 
+def derived_val_names(test_names: Sequence[str]) -> list[str]:
+    """The AIST++ crossmodal val split by FACT's rule, for folders without ``crossmodal_val.txt``: the ``_ch01``
+    take of every ``_ch02`` test dance (same dancer, music and choreography; Bailando's 40-dance GT row is the 20
+    test dances and these 20)."""
+    return [n[: -len("_ch02")] + "_ch01" for n in test_names if n.endswith("_ch02")]
+
+
 def evaluate_dance_dirs(
     pred_dir: PathLike | Sequence[PathLike],
     gt_dir: PathLike,
@@ -712,7 +720,12 @@ def evaluate_dance_dirs(
         ConfigError: an unknown protocol or beat source.
         UsageError: a folder that does not exist.
     """
-    from choreocam.data.aistpp import aistpp_sequences, read_name_list  # noqa: PLC0415
+    from choreocam.data.aistpp import (  # noqa: PLC0415
+        aistpp_ignore_file,
+        aistpp_music_dir,
+        aistpp_sequences,
+        read_name_list,
+    )
     from choreocam.evaluation.suite import DANCE_PROTOCOLS  # noqa: PLC0415
 
     proto = protocol if isinstance(protocol, DanceProtocol) else DANCE_PROTOCOLS.get(str(protocol))
@@ -725,7 +738,7 @@ def evaluate_dance_dirs(
     motions = root / "motions"
     if not motions.is_dir():
         raise FormatError(f"{motions}: folder is missing (expected the AIST++ annotation layout)")
-    mdir = Path(music_dir) if music_dir is not None else root / "music"
+    mdir = Path(music_dir) if music_dir is not None else aistpp_music_dir(root)
     if music_dir is not None and not mdir.is_dir():
         raise UsageError(f"{mdir}: music folder does not exist")
     if not mdir.is_dir():
@@ -733,15 +746,32 @@ def evaluate_dance_dirs(
     beats = _Beats(mdir if mdir.is_dir() else None, beat_source)
 
     available = {p.stem: p for p in motions.glob("*.pkl")}
+    ignore_file = aistpp_ignore_file(root)
+    ignored = set(read_name_list(ignore_file)) if ignore_file is not None else set()
     if proto.gt_split is None:
-        ignored = set(read_name_list(root / "ignore_list.txt")) if (root / "ignore_list.txt").is_file() else set()
         ref_names = sorted(n for n in available if n not in ignored)
     else:
         ref_names = aistpp_sequences(root, proto.gt_split)
     test_names: list[str] = []
+    split_notes: list[str] = []
     for split in proto.gt_test_splits:
         if (root / "splits" / f"crossmodal_{split}.txt").is_file():
             test_names += [n for n in aistpp_sequences(root, split) if n not in test_names]
+        elif split == "val" and "test" in proto.gt_test_splits:
+            derived = [n for n in derived_val_names(aistpp_sequences(root, "test"))
+                       if n in available and n not in ignored and n not in test_names]
+            test_names += derived
+            val_file = root / "splits" / "crossmodal_val.txt"
+            note = (f"{val_file} is missing: the val split is derived from the test list by FACT's rule (each _ch02 "
+                    f"dance's _ch01 take; {len(derived)} dances)" if derived else
+                    f"{val_file} is missing and the test dances have no _ch01 takes: the GT row is the test split "
+                    "only")
+            warnings.warn(f"{note}; add the file to score your own val split", stacklevel=2)
+            split_notes.append(note)
+        else:
+            note = f"{root / 'splits' / f'crossmodal_{split}.txt'} is missing: the GT row leaves out the {split} split"
+            warnings.warn(note, stacklevel=2)
+            split_notes.append(note)
     for n in [*ref_names, *test_names]:
         if n not in available:
             raise FormatError(f"{motions / (n + '.pkl')}: listed in the splits but missing")
@@ -775,6 +805,9 @@ def evaluate_dance_dirs(
             with_beats(seq, str(d / (seq.name or "")))
         rep = evaluate_dance(preds, gt_ref, protocol=proto, gt_test=gt_test, label=name, extras=extras)
         rep.meta.update(pred_dir=str(d), gt_dir=str(root), beat_source=beat_source)
+        if split_notes:
+            rep.description = f"{rep.description}; {'; '.join(split_notes)}"
+            rep.meta["splits"] = split_notes
         reports.append(rep)
     report = reports[0] if len(reports) == 1 else aggregate_runs(reports)
     if out_dir is not None:
