@@ -222,8 +222,9 @@ def average_pairwise_distance(
 
     Source: Bailando ``utils/metrics_new.py`` ``calc_diversity`` (spec dance.md §7.5) and
     DanceCamera3D ``calc_diversity`` (dancecamera3d.md §8.3): features standardised with the
-    **reference (GT) set's** statistics, then ``Σ_{i<j} ‖f_i − f_j‖ / (n(n−1)/2)``. The GT row of the
-    papers' tables is ``average_pairwise_distance(gt, reference=gt)``.
+    **reference (GT) set's** statistics, then ``Σ_{i<j} ‖f_i − f_j‖ / (n(n−1)/2)``. The GT row of
+    Bailando's table is ``average_pairwise_distance(gt_test, reference=gt)`` over its 40 test + val GT
+    dances (that reproduces 8.19 / 7.45 to 1 %; the whole reference set's own diversity does not).
 
     Args:
         feats: (N, D) features of one set, N >= 2.

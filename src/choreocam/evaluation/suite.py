@@ -15,8 +15,12 @@ Dance protocols (:data:`DANCE_PROTOCOLS`; every rule is a field, not a hidden co
 * ``"bailando"`` (spec §7.1): joints y-up at 60 fps (other rates are resampled, z-up is rotated);
   "zero start"; features on the **first 1200 frames** of each prediction, the reference set full
   length; BAS on the full-length prediction (σ = 3 frames at 60 fps, music → dance); the FID
-  reference set is every AIST++ sequence (1363); the GT row's FID/BAS/PFC are those of the
-  ground-truth dances of the test music (crossmodal test + val, treated like predictions).
+  reference set is every AIST++ sequence (1363); the GT row's FID/Div/BAS/PFC are those of the
+  ground-truth dances of the test music (crossmodal test + val, 40 dances, treated like predictions):
+  on the real data this reproduces the published row (FID_k 16.94, FID_g 10.49, Div_k 8.27, Div_g 7.51
+  against 17.10 / 10.60 / 8.19 / 7.45). The spec's §7.5 reads the GT row's Div as the 1363 sequences'
+  diversity (9.48 / 7.32 here), which does not reproduce it: that value is the extra column
+  ``Div_k_reference`` / ``Div_g_reference``.
 * ``"edge"`` (spec §6.7, §8.2): EDGE's 5-s clips — every sequence (prediction and GT) is cut into
   300-frame windows at 60 fps every 150 frames (2.5 s); the features, BAS and PFC are per clip.
 * ``"enchantdance"`` (spec §1.5, §5.8; paper only, our reading): 240-frame windows every 40 frames
@@ -30,7 +34,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -473,10 +477,12 @@ class _DanceSet:
     bas: list[float]
     pfc: list[float]
     n_sequences: int
-    clips: list[np.ndarray]  # the clips at the protocol's fps (for the extras)
+    clips: list[np.ndarray]  # the clips at the protocol's fps (for the extras; empty unless kept)
+    n_with_beats: int = 0
 
 
-def _dance_set(seqs: list[DanceSequence], proto: DanceProtocol, *, truncate: bool, with_bas: bool) -> _DanceSet:
+def _dance_set(seqs: Iterable[DanceSequence], proto: DanceProtocol, *, truncate: bool, with_bas: bool,
+               keep_clips: bool = True) -> _DanceSet:
     from choreocam.evaluation.beat_align import beat_align_score  # noqa: PLC0415
     from choreocam.evaluation.foot_contact import physical_foot_contact  # noqa: PLC0415
     from choreocam.evaluation.motion_features import (  # noqa: PLC0415
@@ -486,7 +492,10 @@ def _dance_set(seqs: list[DanceSequence], proto: DanceProtocol, *, truncate: boo
     from choreocam.geometry.smpl import y_up_to_z_up  # noqa: PLC0415
 
     kin, geo, bas, pfc, clips = [], [], [], [], []
+    n_seqs = n_beats = 0
     for s in seqs:
+        n_seqs += 1
+        n_beats += s.beats is not None
         full = resample_joints(s.joints, fps=s.fps, target_fps=proto.fps)
         full = full - full[:1, :1, :]  # "zero start": subtract the frame-0 root from every joint and frame
         feat = full[: proto.pred_frames] if (truncate and proto.pred_frames is not None) else full
@@ -494,7 +503,8 @@ def _dance_set(seqs: list[DanceSequence], proto: DanceProtocol, *, truncate: boo
         windows = clip_windows(len(feat), length=proto.clip_frames, stride=proto.clip_stride)
         for a, b in windows:
             clip = feat[a:b] - feat[a:a + 1, :1, :]
-            clips.append(clip)
+            if keep_clips:
+                clips.append(clip)
             kin.append(dance_kinetic_features(clip, fps=proto.fps, variant=proto.kinetic_variant))
             geo.append(dance_geometric_features(clip, fps=proto.fps))
             p = resample_joints(clip, fps=proto.fps, target_fps=proto.pfc_fps)
@@ -506,7 +516,7 @@ def _dance_set(seqs: list[DanceSequence], proto: DanceProtocol, *, truncate: boo
         if with_bas and beats is not None and proto.bas_full_length:
             bas.append(_bas(beat_align_score, full, beats, proto))
     return _DanceSet(kinetic=np.asarray(kin, np.float64), geometric=np.asarray(geo, np.float64), bas=bas, pfc=pfc,
-                     n_sequences=len(seqs), clips=clips)
+                     n_sequences=n_seqs, clips=clips, n_with_beats=n_beats)
 
 
 def _bas(fn: Any, joints: np.ndarray, beats: np.ndarray, proto: DanceProtocol) -> float:
@@ -547,7 +557,8 @@ def evaluate_dance(
 
     Args:
         pred: generated dances: :class:`DanceSequence` or (T, 24, 3) arrays (at ``fps``, ``up``).
-        gt: the FID reference set (Bailando: every AIST++ sequence). Its own diversity is reported as the GT
+        gt: the FID reference set (Bailando: every AIST++ sequence); items may also be zero-argument callables
+            returning a sequence, loaded one at a time (the set is streamed). Its own diversity is reported as the GT
             row's extras ``Div_k_reference`` / ``Div_g_reference``, and as the GT row's Div when ``gt_test`` is
             not given.
         protocol: a name of :data:`DANCE_PROTOCOLS` or a :class:`DanceProtocol`.
@@ -572,14 +583,18 @@ def evaluate_dance(
     fps_f, up_s = _positive(fps, "fps"), _up(up, "up")
     if not isinstance(label, str) or not label or label == GT_LABEL:
         raise ConfigError(f"label must be a non-empty string other than {GT_LABEL!r}, got {label!r}")
-    p_seqs = [_as_sequence(x, f"pred[{i}]", fps_f, up_s) for i, x in enumerate(_check_set(pred, "pred"))]
-    g_seqs = [_as_sequence(x, f"gt[{i}]", fps_f, up_s) for i, x in enumerate(_check_set(gt, "gt"))]
-    t_seqs = (None if gt_test is None else
-              [_as_sequence(x, f"gt_test[{i}]", fps_f, up_s) for i, x in enumerate(_check_set(gt_test, "gt_test"))])
+    p_items, g_items = _check_set(pred, "pred"), _check_set(gt, "gt")
+    t_items = None if gt_test is None else _check_set(gt_test, "gt_test")
 
-    p_set = _dance_set(p_seqs, proto, truncate=True, with_bas=True)
-    g_set = _dance_set(g_seqs, proto, truncate=False, with_bas=t_seqs is None)
-    t_set = None if t_seqs is None else _dance_set(t_seqs, proto, truncate=True, with_bas=True)
+    def dance_set(items: list[Any], name: str, **kw: Any) -> _DanceSet:
+        seqs = (_as_sequence(x() if callable(x) else x, f"{name}[{i}]", fps_f, up_s) for i, x in enumerate(items))
+        return _dance_set(seqs, proto, **kw)
+
+    p_set = dance_set(p_items, "pred", truncate=True, with_bas=True)
+    # the reference set is streamed: one sequence in memory at a time, its features kept, its clips only when
+    # they make the GT row's extras
+    g_set = dance_set(g_items, "gt", truncate=False, with_bas=t_items is None, keep_clips=t_items is None)
+    t_set = None if t_items is None else dance_set(t_items, "gt_test", truncate=True, with_bas=True)
     for name, s in (("pred", p_set), ("gt", g_set), ("gt_test", t_set)):
         if s is not None:
             _min_samples(s.kinetic, name)
@@ -606,7 +621,7 @@ def evaluate_dance(
               "gt_sequences": g_set.n_sequences, "gt_samples": len(g_set.kinetic)}
     if t_set is not None:
         counts.update(gt_test_sequences=t_set.n_sequences, gt_test_samples=len(t_set.kinetic))
-    counts["pred_with_beats"] = sum(s.beats is not None for s in p_seqs)
+    counts["pred_with_beats"] = p_set.n_with_beats
     feats = {GT_LABEL: {"kinetic": g_set.kinetic, "geometric": g_set.geometric},
              label: {"kinetic": p_set.kinetic, "geometric": p_set.geometric}}
     return MetricReport(kind="dance", protocol=proto.name, description=proto.description, columns=DANCE_COLUMNS,

@@ -45,7 +45,7 @@ import io
 import json
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -775,12 +775,11 @@ def evaluate_dance_dirs(
     for n in [*ref_names, *test_names]:
         if n not in available:
             raise FormatError(f"{motions / (n + '.pkl')}: listed in the splits but missing")
-    joints_cache: dict[str, np.ndarray] = {}
-
     def gt_joints(name: str) -> np.ndarray:
-        if name not in joints_cache:
-            joints_cache[name] = _aistpp_joints(available[name])
-        return joints_cache[name]
+        return _aistpp_joints(available[name])
+
+    def gt_loader(name: str) -> Callable[[], DanceSequence]:
+        return lambda: DanceSequence(gt_joints(name), fps=60.0, up="y", name=name)
 
     def with_beats(seq: DanceSequence, path_hint: str) -> DanceSequence:
         mid = _music_id(seq.name or "")
@@ -791,7 +790,7 @@ def evaluate_dance_dirs(
         seq.beats = None if b is None else b * seq.fps / 60.0
         return seq
 
-    gt_ref = [DanceSequence(gt_joints(n), fps=60.0, up="y", name=n) for n in ref_names]
+    gt_ref = [gt_loader(n) for n in ref_names]  # streamed by evaluate_dance: one sequence in memory at a time
     gt_test = [with_beats(DanceSequence(gt_joints(n), fps=60.0, up="y", name=n), str(motions / f"{n}.pkl"))
                for n in test_names] or None
     name = label or dirs[0].name or "Prediction"
