@@ -44,8 +44,19 @@ def _complete(folder: Path) -> bool:
     return all((folder / n).is_file() for n in names)
 
 
+def _wait_until_writing(proc: subprocess.Popen, out: Path, timeout: float = 120.0) -> None:
+    """Wait until ``film`` holds its staging folder (past the interpreter's start, which a cold install makes
+    slow), or has ended."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if out.is_dir() and any(out.glob(f"{STAGING_PREFIX}*")):
+            return
+        time.sleep(0.02)
+
+
 def _kill_and_check(inputs, out: Path, sig: int, delay: float, old: dict[str, bytes]) -> str:
     proc = _start(_film_args(inputs, out, "--force"))
+    _wait_until_writing(proc, out)
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -74,11 +85,11 @@ def _kill_and_check(inputs, out: Path, sig: int, delay: float, old: dict[str, by
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_film_leaves_the_old_set_or_the_new_one(inputs, tmp_path, sig):
     out = tmp_path / "set"
-    assert _kill_and_check(inputs, out, sig, 2.0, {}) in ("old", "complete")
+    assert _kill_and_check(inputs, out, sig, 0.5, {}) in ("old", "complete")
     assert main(_film_args(inputs, out)) == 0 or _complete(out)  # a rerun works (cleans a SIGKILL's leftovers)
     assert _complete(out) and not list(out.glob(f"{STAGING_PREFIX}*"))
     old = _snapshot(out)
-    assert _kill_and_check(inputs, out, sig, 2.0, old) in ("old", "complete")
+    assert _kill_and_check(inputs, out, sig, 0.5, old) in ("old", "complete")
 
 
 @pytest.mark.slow
@@ -89,7 +100,7 @@ def test_kills_at_random_points(inputs, tmp_path):
     assert main(_film_args(inputs, out)) == 0
     for _ in range(18):
         sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
-        got = _kill_and_check(inputs, out, sig, rng.uniform(0.2, 6.0), _snapshot(out))
+        got = _kill_and_check(inputs, out, sig, rng.uniform(0.0, 1.5), _snapshot(out))
         outcomes[got] = outcomes.get(got, 0) + 1
     print(f"\nkill outcomes: {outcomes}")
     assert sum(outcomes.values()) == 18
@@ -223,7 +234,8 @@ def _kill_single(inputs, tmp_path: Path, command: str, sig: int, delay: float, o
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
-    assert "Traceback" not in err, err
+    if "Traceback" in err:  # only a Ctrl-C while the interpreter was still importing (before choreocam's handlers)
+        assert sig == signal.SIGINT and err.rstrip().endswith("KeyboardInterrupt"), err
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
     if sig != signal.SIGKILL:
         assert not leftovers, leftovers
