@@ -44,39 +44,42 @@ def _complete(folder: Path) -> bool:
     return all((folder / n).is_file() for n in names)
 
 
-def _wait_until_writing(proc: subprocess.Popen, out: Path, timeout: float = 120.0) -> None:
-    """Wait until ``film`` holds its staging folder (past the interpreter's start, which a cold install makes
+def _staging(out: Path) -> set[Path]:
+    return set(out.glob(f"{STAGING_PREFIX}*")) if out.is_dir() else set()
+
+
+def _wait_until_writing(proc: subprocess.Popen, out: Path, before: set[Path], timeout: float = 120.0) -> None:
+    """Wait until ``film`` holds a new staging folder (past the interpreter's start, which a cold install makes
     slow), or has ended."""
     deadline = time.time() + timeout
     while time.time() < deadline and proc.poll() is None:
-        if out.is_dir() and any(out.glob(f"{STAGING_PREFIX}*")):
+        if _staging(out) - before:
             return
         time.sleep(0.02)
 
 
-def _kill_and_check(inputs, out: Path, sig: int, delay: float, old: dict[str, bytes]) -> str:
+def _kill_and_check(inputs, out: Path, sig: int, delay: float, old: dict[str, bytes]) -> str:  # noqa: ANN001
+    before = _staging(out)  # a SIGKILL's leftovers, which the next run sweeps
     proc = _start(_film_args(inputs, out, "--force"))
-    _wait_until_writing(proc, out)
+    _wait_until_writing(proc, out, before)
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     now = _snapshot(out)
-    if proc.returncode == 0:  # finished before the signal
-        assert _complete(out), err
-        return "complete"
     assert "Traceback" not in err, err
-    if sig == signal.SIGINT:
-        assert proc.returncode == 130 and "interrupted" in err, (proc.returncode, err)
-    elif sig == signal.SIGTERM:
-        assert proc.returncode == 143 and "terminated" in err, (proc.returncode, err)
+    # choreocam's own exit codes with their one line; -SIG when the signal came after choreocam had returned
+    if proc.returncode in (130, 143):
+        assert sig == (signal.SIGINT if proc.returncode == 130 else signal.SIGTERM), (proc.returncode, err)
+        assert ("interrupted" if proc.returncode == 130 else "terminated") in err, err
+    else:
+        assert proc.returncode in (0, -sig), (proc.returncode, err)
     if now == old:
         outcome = "old"
     else:
         assert _complete(out), sorted(now)
         outcome = "complete"
-    staging = list(out.glob(f"{STAGING_PREFIX}*")) if out.is_dir() else []
     if sig != signal.SIGKILL:
-        assert not staging, staging
+        assert not (_staging(out) - before), _staging(out)
         if not old:
             assert not out.exists() or _complete(out), "an empty or partial folder was left"
     return outcome

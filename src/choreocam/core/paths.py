@@ -374,6 +374,14 @@ class StagedFolder:
         self._lock_fd: int | None = None
 
     def __enter__(self) -> StagedFolder:
+        try:  # a signal at any point in here (even right after the staging folder exists) cleans up
+            self._enter()
+            return self
+        except BaseException:
+            self._release(failed=True)
+            raise
+
+    def _enter(self) -> None:
         if not self.out.exists():
             try:
                 self.out.mkdir()
@@ -390,6 +398,7 @@ class StagedFolder:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
+            self._created = False  # the other run's folder
             raise UsageError(f"{self.out}: another choreocam run is writing into this folder; wait for it to "
                              "finish or choose another folder") from None
         self._lock_fd = fd
@@ -398,34 +407,34 @@ class StagedFolder:
                 shutil.rmtree(stale, ignore_errors=True)
             self.dir = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.out))
         except OSError as err:
-            self._release(failed=True)
             raise WriteError(f"{self.out}: cannot write into the output folder: {_describe(err)}") from None
-        return self
 
     def commit(self) -> dict[str, Path]:
         """Move every file of the staging folder into ``out``; returns name → final path."""
         moved: dict[str, Path] = {}
         names = sorted(p.name for p in self.dir.iterdir())
-        try:
-            with _signals_held():
+        with _signals_held():
+            try:
                 for name in names:
                     moved[name] = commit_temp(self.dir / name, self.out / name)
                 for name in self.replaces:
                     if name not in moved and (self.out / name).is_file():
                         (self.out / name).unlink()
-        finally:
-            shutil.rmtree(self.dir, ignore_errors=True)
+            finally:
+                shutil.rmtree(self.dir, ignore_errors=True)
         return moved
 
     def _release(self, *, failed: bool) -> None:
-        if failed:
-            shutil.rmtree(self.dir, ignore_errors=True) if self.dir != self.out else None
-            if self._created:
-                with contextlib.suppress(OSError):
-                    self.out.rmdir()  # only when empty
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)
-            self._lock_fd = None
+        with _signals_held():  # a second Ctrl-C does not cut the clean-up short
+            if failed:
+                if self.dir != self.out:
+                    shutil.rmtree(self.dir, ignore_errors=True)
+                if self._created:
+                    with contextlib.suppress(OSError):
+                        self.out.rmdir()  # only when empty
+            if self._lock_fd is not None:
+                os.close(self._lock_fd)
+                self._lock_fd = None
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is not None:
