@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -296,3 +297,31 @@ def test_bailando_gt_row_without_a_val_file_derives_it_and_says_so(aist: Path, t
     rep = evaluate_dance_dirs(pred, root, protocol="bailando", plots=False)
     assert rep.counts["gt_test_sequences"] == 3 and "derived" not in rep.description
     assert derived_val_names(["a_ch02", "b_ch01"]) == ["a_ch01"]
+
+
+@pytest.mark.data
+def test_real_aistpp_ground_truth_row_reproduces_bailando(tmp_path: Path) -> None:
+    """$CHOREOCAM_AISTPP (the AIST++ annotations as EDGE has them, no val file, no music): the Bailando protocol's
+    GT row, with the 20 test dances as the prediction set, is the published one within 2 % (Bailando, Table 1:
+    FID_k 17.10, FID_g 10.60, Div_k 8.19, Div_g 7.45)."""
+    import os
+
+    from choreocam.data.aistpp import aistpp_sequences
+
+    folder = os.environ.get("CHOREOCAM_AISTPP")
+    if not folder:
+        pytest.skip("set CHOREOCAM_AISTPP to the AIST++ annotation folder")
+    root = Path(folder)
+    pred = tmp_path / "gt_test"
+    pred.mkdir()
+    for name in aistpp_sequences(root, "test"):
+        np.savez(pred / f"{name}.npz", joints=_gt_joints(root, name).astype(np.float32), fps=60.0, up="y")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no music folder, and the val split derived by FACT's rule
+        rep = evaluate_dance_dirs(pred, root, protocol="bailando", plots=False)
+    g = rep.rows[GT_LABEL]
+    published = {"FID_k": 17.10, "FID_g": 10.60, "Div_k": 8.19, "Div_g": 7.45}
+    print("\n" + markdown_table(rep))
+    for k, v in published.items():
+        assert g[k] == pytest.approx(v, rel=0.02), (k, g[k], v)
+    assert rep.counts["gt_sequences"] == 1363 and rep.counts["gt_test_sequences"] == 40
