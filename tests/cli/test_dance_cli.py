@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from choreocam.cli.dance import dance_generate, load_dance_model, train_dance
 from choreocam.convert.smpl_export import read_amass_npz
-from choreocam.core.errors import ConfigError, UsageError
+from choreocam.core.errors import ChoreocamError, ConfigError, UsageError
 from choreocam.data.choreospectrum import write_choreospectrum_sequence, write_choreospectrum_split
 from choreocam.data.representations import encode_enchantdance219
 from choreocam.formats.vmd import read_vmd
 from choreocam.synth.music import generate_song, write_song
+from choreocam.training.dance_run import dance_generate, load_dance_model, train_dance
 from choreocam.training.dance_tasks import DanceLatentModel
 
 KW = dict(layout="synthetic", music_features="fact35", devices=1, precision="32", max_steps=2, max_minutes=None,
@@ -167,3 +167,20 @@ def test_main_turns_errors_into_one_line(tmp_path, song, capsys):
     assert "does not exist" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert main(["train", "dance", "--dry-run", "--preset", "tiny", "-o", str(tmp_path / "r")]) == 0
     assert "latent denoiser" in capsys.readouterr().out
+
+
+def test_the_vae_trains_on_an_aistpp_folder_without_music(tmp_path):
+    """AIST++ annotations come without the AIST Dance DB songs: the VAE stage needs the motion only."""
+    import shutil
+
+    from tests.data.test_aistpp import _write
+
+    root = tmp_path / "aistpp"
+    _write(root, np.random.default_rng(0))
+    shutil.rmtree(root / "music")
+    kw = {**KW, "layout": "aistpp", "batch_size": 2}
+    with pytest.warns(UserWarning, match="no music folder .* the VAE trains on the motion alone"):
+        text = train_dance("dance-vae", root, tmp_path / "run", preset="tiny", **kw)
+    assert "Dance VAE: trained 2 steps" in text
+    with pytest.raises(ChoreocamError, match=r"mBR0\.wav: music file of .* does not exist"):
+        train_dance("dance", root, tmp_path / "run2", preset="tiny", **kw)  # the diffusion stage needs the songs

@@ -585,7 +585,7 @@ def train_camera_cmd(
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
                  batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None, prediction=None):
-    from choreocam.cli.dance import train_dance
+    from choreocam.training.dance_run import train_dance
 
     if data is None and not dry_run:
         raise typer.BadParameter("--data is required unless --dry-run", param_hint="--data")
@@ -652,7 +652,7 @@ def dance_generate_cmd(
     force: Force = False,
 ) -> None:
     """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""
-    from choreocam.cli.dance import dance_generate
+    from choreocam.training.dance_run import dance_generate
 
     typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
                               seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs,

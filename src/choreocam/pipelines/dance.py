@@ -43,7 +43,7 @@ close to the reference there, as close as the VAE reconstructs it.
 (:func:`~choreocam.convert.smpl_retarget.smpl_to_vmd`, the mannequin by default, legs ``fk``), ``.bvh`` on
 the SMPL skeleton, ``.npz`` AMASS-style.
 
-Models come in already loaded (``choreocam.cli.dance.load_dance_model`` reads run directories; pipelines sit
+Models come in already loaded (``choreocam.training.dance_run.load_dance_model`` reads run directories; pipelines sit
 below training in the layers).
 """
 
