@@ -8,7 +8,8 @@ each ``_ch02`` test dance), cut into the EnchantDance protocol's 240-frame windo
 Every window is encoded to its posterior mean and decoded; the table gives, against the ground truth (SMPL forward
 kinematics of both):
 
-* MPJPE (cm): mean joint position error over all joints, frames and windows;
+* MPJPE (cm): mean joint position error over all joints, frames and windows, and root-relative (each frame's
+  joints taken relative to its root: the pose alone);
 * root drift (cm): mean root position error, and at the window's last frame;
 * FID_k / FID_g of the reconstructed windows under the EnchantDance protocol (reference: the windows of every
   used AIST++ sequence), beside the ground-truth windows' own row.
@@ -91,9 +92,9 @@ def main() -> None:
     reference = [loader(n) for n in used]
     print(f"held-out: {len(names)} dances (test + val), {len(test)} windows of {WINDOW} frames at 60 fps; "
           f"FID reference: the windows of {len(used)} sequences\n")
-    print("| run | latent | step | MPJPE (cm) | root (cm) | root at last frame (cm) | FID_k | FID_g | "
-          "GT windows FID_k / FID_g | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| run | latent | step | MPJPE (cm) | root-relative MPJPE (cm) | root (cm) | root at last frame (cm) | "
+          "FID_k | FID_g | GT windows FID_k / FID_g | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for run in args.runs:
         t0 = time.perf_counter()
         vae, norm, meta = load_dance_vae(run / "vae" if (run / "vae").is_dir() else run)
@@ -108,6 +109,7 @@ def main() -> None:
         j_rec = joints(torch.cat(rec))
         err = np.linalg.norm(j_rec - j_gt, axis=-1) * 100.0
         root_err = np.linalg.norm(j_rec[:, :, 0] - j_gt[:, :, 0], axis=-1) * 100.0
+        rel = np.linalg.norm((j_rec - j_rec[:, :, :1]) - (j_gt - j_gt[:, :, :1]), axis=-1) * 100.0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             rep = evaluate_dance([DanceSequence(j, fps=60.0, up="y") for j in j_rec], reference,
@@ -116,7 +118,8 @@ def main() -> None:
         cfg = vae.config
         r, g = rep.rows[rep.labels[1]], rep.rows[GT_LABEL]
         print(f"| {run.name} | {cfg.n_latent_tokens} {cfg.latent_layout} × d {cfg.d_model} | {meta['step']} | "
-              f"{err.mean():.2f} | {root_err.mean():.2f} | {root_err[:, -1].mean():.2f} | {r['FID_k']:.2f} | "
+              f"{err.mean():.2f} | {rel.mean():.2f} | {root_err.mean():.2f} | {root_err[:, -1].mean():.2f} | "
+              f"{r['FID_k']:.2f} | "
               f"{r['FID_g']:.2f} | {g['FID_k']:.2f} / {g['FID_g']:.2f} | {time.perf_counter() - t0:.0f} |")
 
 
