@@ -36,3 +36,15 @@ def gl() -> None:
         if os.environ.get("CI"):
             pytest.fail(f"CI must be able to render: {why}")
         pytest.skip(f"no OpenGL here: {why}")
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """One intra-op torch thread for a module (``pytestmark = pytest.mark.usefixtures("one_torch_thread")``):
+    tiny ops and the second core busy make two OpenMP threads slower than one."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

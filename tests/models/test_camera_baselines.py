@@ -21,6 +21,8 @@ from choreocam.models.camera_baselines import (
 )
 from choreocam.models.camera_denoiser import CameraDenoiser, camera_denoiser_preset
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 N = 150
 KINDS = list(BASELINE_KINDS)
 
@@ -37,15 +39,6 @@ def _song(cfg: CameraBaselineConfig, frames: int, *, batch: int = 1, seed: int =
     camera = 0.5 * torch.sin(torch.linspace(0, 6, frames)[None, :, None] + torch.arange(cfg.camera_dim)
                              + torch.rand(batch, 1, 1, generator=g) * 6)
     return camera, pose, music
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Frame-by-frame decoding is many tiny ops: intra-op threads only add overhead (badly so on a shared CPU)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _count(config: CameraBaselineConfig) -> int:

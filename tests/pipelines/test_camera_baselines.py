@@ -14,16 +14,9 @@ from choreocam.pipelines.camera import GeneratedCamera, camera_to_vmd
 from choreocam.pipelines.camera_baselines import generate_camera_baseline
 from tests.training.test_camera_task import _normalizers
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 KINDS = ["lstm", "fact-ar"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Frame-by-frame decoding is many tiny ops: intra-op threads only add overhead (badly so on a shared CPU)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")

@@ -22,16 +22,9 @@ from choreocam.training.camera_losses import CameraLossConfig
 from choreocam.training.engine import fit, read_checkpoint
 from tests.training.test_camera_task import StandInWindows, _normalizers, _train_cfg
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 KINDS = ["lstm", "fact-ar"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Frame-by-frame decoding is many tiny ops: intra-op threads only add overhead (badly so on a shared CPU)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _task(kind: str, seed: int = 0, **kw) -> CameraBaselineTask:

@@ -43,16 +43,9 @@ from choreocam.training.checkpoint import (
 from choreocam.training.engine import GenreTrainResult, train_genre_classifier
 from tests.fixtures.genre_builders import GENRES4, build_genre_dataset, synth_genre_song
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 VAL_FRACTION = 0.34  # 2 of the 6 songs of every genre
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: two OpenMP threads slow down badly when the second core is busy."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")

@@ -58,7 +58,7 @@ from choreocam.training.dance_tasks import (
 )
 from choreocam.training.engine import fit
 
-pytestmark = [pytest.mark.timeout(600)]
+pytestmark = [pytest.mark.timeout(600), pytest.mark.usefixtures("one_torch_thread")]
 
 SEED = 0
 LR = 2e-3
@@ -76,15 +76,6 @@ LATENT_STEPS = 300
 MUSIC_STEPS = 600
 NOISE_DRAWS = 8  # noisy copies of every held-out window
 CAMERA_STEPS = 50
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: two OpenMP threads slow down badly when the second core is busy."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _train_cfg(steps: int) -> TrainConfig:
