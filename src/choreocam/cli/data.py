@@ -10,7 +10,7 @@ from pathlib import Path
 
 from choreocam.core.errors import UsageError
 
-__all__ = ["CHECK_LAYOUTS", "SYNTH_LAYOUTS", "check", "dcm_build", "synth"]
+__all__ = ["CHECK_LAYOUTS", "SYNTH_LAYOUTS", "check", "dcm_build", "standin_music", "synth"]
 
 SYNTH_LAYOUTS = ("dcm", "aistpp", "choreospectrum")
 CHECK_LAYOUTS = ("dcm", "dcm-raw", "aistpp", "choreospectrum")
@@ -51,6 +51,20 @@ def synth(layout: str, output: Path, *, minutes: float | None, preset: str, seed
     splits = {k: len(v) for k, v in report.splits.items()}
     return (f"wrote a synthetic {layout} dataset in {report.root}: {len(report.frames)} sequences, "
             f"{report.motion_seconds / 60:.1f} minutes of dance at {report.fps:g} fps, splits {json.dumps(splits)}")
+
+
+def standin_music(root: Path, output: Path, *, seed: int, force: bool, progress=None) -> str:  # noqa: ANN001
+    import numpy as np
+
+    from choreocam.pipelines.aistpp_standin import make_aistpp_standin_music
+
+    phases = make_aistpp_standin_music(root, output, seed=seed, force=force, progress=progress)
+    r = np.array([p.resultant for p in phases])
+    songs = len({p.music_id for p in phases})
+    return (f"wrote {len(phases)} stand-in songs (procedural, {songs} music ids at their AIST++ tempi) in {output}, "
+            f"each phase-aligned to its sequence's motion beats (resultant length R: median {np.median(r):.2f}, "
+            f"{(r < 0.2).mean():.0%} of the sequences below 0.2); not the AIST Dance DB: label what you train or "
+            f"score with them as stand-in")
 
 
 def check(root: Path, layout: str, *, as_json: bool = False) -> tuple[str, int]:

@@ -485,6 +485,24 @@ def data_synth_cmd(
         typer.echo(synth(layout, output, minutes=minutes, preset=preset, seed=seed, force=force, progress=update))
 
 
+@data_app.command("standin-music")
+def data_standin_music_cmd(
+    folder: Annotated[Path, typer.Argument(help="The AIST++ folder (motions/, splits/).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The music folder to write, e.g. a copy of the "
+                                         "AIST++ folder's music/.")],
+    seed: Annotated[int, typer.Option("--seed", help="The same seed gives the same songs.")] = 0,
+    force: Annotated[bool, typer.Option("--force", help="Replace existing wavs of the same names.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Write procedural stand-in songs for AIST++ motions without their music: one per sequence, at its song's
+    tempo, in its genre's style, beats on the motion's beats (labelled stand-in in standin.json)."""
+    from choreocam.cli.data import standin_music
+    from choreocam.cli.film import stage_progress
+
+    with stage_progress(enabled=not quiet) as update:
+        typer.echo(standin_music(folder, output, seed=seed, force=force, progress=update))
+
+
 @data_app.command("check")
 def data_check_cmd(
     folder: Annotated[Path, typer.Argument(help="The dataset folder.")],
@@ -584,7 +602,7 @@ def train_camera_cmd(
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
-                 batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None, prediction=None):
+                 batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None, prediction=None, lr=None):
     from choreocam.training.dance_run import train_dance
 
     if data is None and not dry_run:
@@ -592,7 +610,7 @@ def _train_dance(stage, output, data, layout, preset, music_features, devices, p
     typer.echo(train_dance(stage, data, output, layout=layout, preset=preset, music_features=music_features,
                            devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
                            batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed,
-                           latent_tokens=latent_tokens, latent_layout=latent_layout, prediction=prediction))
+                           latent_tokens=latent_tokens, latent_layout=latent_layout, prediction=prediction, lr=lr))
 
 
 def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: ANN202
@@ -619,9 +637,12 @@ def _dance_train_command(stage: str, doc: str, default_preset: str):  # noqa: AN
         prediction: Annotated[str | None, typer.Option(
             "--prediction", help="What the latent denoiser predicts: eps (the paper's, default), v or x0 (the "
                                  "diffusion stage only).")] = None,
+        lr: Annotated[float | None, typer.Option(
+            "--lr", help="Learning rate of every stage (default: the recipe's, 1e-4 EnchantDance, 2e-4 EDGE).")]
+        = None,
     ) -> None:
         _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps,
-                     max_minutes, batch_size, resume, dry_run, seed, latent_tokens, latent_layout, prediction)
+                     max_minutes, batch_size, resume, dry_run, seed, latent_tokens, latent_layout, prediction, lr)
 
     command.__doc__ = doc
     return command

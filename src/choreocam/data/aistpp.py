@@ -9,6 +9,8 @@ Layout read here (nothing is downloaded)::
                                                 ``<root>/splits/ignore_list.txt``, as EDGE ships it)
     <music_dir>/<music_id>.wav                  AIST Dance DB music, e.g. mBR0.wav; ``music_dir`` defaults to
                                                 ``<root>/music`` or ``<root>/wavs`` (a separate download)
+    <music_dir>/<sequence>.wav                  or one song per sequence (EDGE's wavs/, the stand-in songs of
+                                                ``choreocam data standin-music``), used first when present
 
 Pickles are read with :mod:`choreocam.formats.safe_pickle` (a pickle naming anything but numpy
 arrays and plain containers is refused without executing anything). The translation in metres is
@@ -37,13 +39,14 @@ windows as the motion (frame ``k`` of both starts at ``k / fps``). EDGE computes
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -80,6 +83,7 @@ __all__ = [
     "collate_dance_windows",
     "read_aistpp_motion",
     "read_name_list",
+    "read_standin_marker",
     "write_aistpp_motion",
     "write_aistpp_splits",
 ]
@@ -96,6 +100,10 @@ MUSIC_FOLDERS = ("music", "wavs")
 #: What a music-dependent count of :func:`check_aistpp` reads when the folder has no music.
 NEEDS_MUSIC = "needs music"
 _KEYS = ("smpl_poses", "smpl_trans", "smpl_scaling")
+#: The file that marks a music folder of procedural stand-in songs (choreocam.pipelines.aistpp_standin).
+STANDIN_MARKER = "standin.json"
+#: Its ``"format"``.
+STANDIN_FORMAT = "choreocam-standin-music/1"
 
 
 # -- files ---------------------------------------------------------------------------------------------------
@@ -270,6 +278,25 @@ def aistpp_music_dir(root: PathLike) -> Path:
     return Path(root) / MUSIC_FOLDERS[0]
 
 
+def read_standin_marker(music_dir: PathLike) -> dict[str, Any] | None:
+    """The ``standin.json`` of a music folder of stand-in songs (``choreocam data standin-music``), or None when the
+    folder has none (real music).
+
+    Raises:
+        FormatError: the marker exists but is not one.
+    """
+    path = Path(music_dir) / STANDIN_MARKER
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise FormatError(f"{path}: not a stand-in music marker ({err})") from None
+    if not isinstance(data, dict) or data.get("format") != STANDIN_FORMAT:
+        raise FormatError(f"{path}: not a stand-in music marker: expected \"format\": \"{STANDIN_FORMAT}\"")
+    return data
+
+
 def aistpp_sequences(root: PathLike, split: str, *, apply_ignore: bool = True) -> list[str]:
     """Sequence names of ``crossmodal_<split>.txt``, in file order, minus the ignore list.
 
@@ -287,8 +314,12 @@ def aistpp_sequences(root: PathLike, split: str, *, apply_ignore: bool = True) -
 
 
 def aistpp_music_path(name: str, music_dir: PathLike) -> Path:
-    """``<music_dir>/<music_id>.wav`` of a sequence name (FormatError if the name does not parse)."""
-    return Path(music_dir) / f"{parse_aistpp_name(name).music_id}.wav"
+    """The song of a sequence: ``<music_dir>/<sequence>.wav`` when the folder has one (EDGE's per-sequence wavs, the
+    stand-in songs), else ``<music_dir>/<music_id>.wav`` (the AIST Dance DB). FormatError if the name does not
+    parse."""
+    music_id = parse_aistpp_name(name).music_id
+    own = Path(music_dir) / f"{name}.wav"
+    return own if own.is_file() else Path(music_dir) / f"{music_id}.wav"
 
 
 # -- protocols and windows --------------------------------------------------------------------------------------
@@ -494,21 +525,21 @@ class AistppWindowDataset(Dataset):
             motion = read_aistpp_motion(self.root / _MOTIONS / f"{name}.pkl")
             vectors = _encode(self.protocol, motion)
             music = None
-            wav = self.music_dir / f"{info.music_id}.wav"
+            wav = aistpp_music_path(name, self.music_dir)
             if (feature_fn is not None or cap_by_audio) and not wav.is_file():
                 raise FormatError(f"{wav}: music file of {name} does not exist")
             count = n_windows(vectors.shape[0], w.length, w.stride)
             if self.protocol.step > 1:  # EDGE slices at 60 fps: a window must fit in the 60-fps frames
                 count = n_windows(motion.n_frames, w.length * self.protocol.step, w.stride * self.protocol.step)
             if feature_fn is not None:
-                if info.music_id not in features:
-                    features[info.music_id] = _check_features(feature_fn(wav, w.fps), wav)
-                music = features[info.music_id]
+                if wav.name not in features:  # one song's features serve all its sequences
+                    features[wav.name] = _check_features(feature_fn(wav, w.fps), wav)
+                music = features[wav.name]
                 count = min(count, n_windows(music.shape[0], w.length, w.stride))
             elif cap_by_audio:
-                if info.music_id not in durations:
-                    durations[info.music_id] = _audio_seconds(wav)
-                count = min(count, n_windows(n_frames(durations[info.music_id], w.fps), w.length, w.stride))
+                if wav.name not in durations:
+                    durations[wav.name] = _audio_seconds(wav)
+                count = min(count, n_windows(n_frames(durations[wav.name], w.fps), w.length, w.stride))
             self._motion.append(vectors)
             self._music.append(music)
             self._genres.append(AISTPP_GENRES.index(info.genre))
@@ -558,7 +589,9 @@ def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckR
 
     A folder without music (no ``music/`` nor ``wavs/``: the annotations are released without the AIST Dance DB
     songs) is **usable for motion work** (``report.usable_for``): motion counts as usual, the music-dependent
-    counts (windows, music files) read ``"needs music"``, and the missing songs are one warning line.
+    counts (windows, music files) read ``"needs music"``, and the missing songs are one warning line. A music
+    folder of stand-in songs (:data:`STANDIN_MARKER`, ``choreocam data standin-music``) is named as such (count
+    ``music``, one warning).
 
     Counts: ``files`` (pickles in ``motions/``), ``motions`` (those that read), ``ignored`` (on the ignore list),
     ``used`` (readable and not ignored), ``minutes`` (of the used motion), ``music_files``, ``split_<s>`` and
@@ -629,13 +662,13 @@ def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckR
                 if not (motions_dir / f"{name}.pkl").is_file():
                     report.error(f"{motions_dir / (name + '.pkl')}: motion of {split} sequence {name} does not exist")
                 continue
-            wav = music_root / f"{music_id}.wav"
+            wav = aistpp_music_path(name, music_root) if has_music else music_root / f"{music_id}.wav"
             if not has_music or not wav.is_file():
                 missing_songs.add(wav.name)
                 continue
-            if music_id not in durations:
-                durations[music_id] = _check_wav(wav, report)
-            seconds = durations[music_id]
+            if wav.name not in durations:
+                durations[wav.name] = _check_wav(wav, report)
+            seconds = durations[wav.name]
             if seconds is None:
                 continue
             motion_seconds = frames[name] / AISTPP_FPS
@@ -657,6 +690,16 @@ def check_aistpp(root: PathLike, *, music_dir: PathLike | None = None) -> CheckR
     stray = sorted(set(frames) - in_split - ignored)
     if stray:
         report.warn(f"{motions_dir}: {len(stray)} motion(s) in no split, e.g. {stray[0]}")
+    if has_music:
+        try:
+            standin = read_standin_marker(music_root)
+        except FormatError as err:
+            report.error(str(err))
+        else:
+            report.counts["music"] = "AIST Dance DB" if standin is None else "stand-in (procedural songs)"
+            if standin is not None:
+                report.warn(f"{music_root}: stand-in songs ({STANDIN_MARKER}), not the AIST Dance DB: whatever is "
+                            "trained or scored with this music is a stand-in result")
     return report
 
 

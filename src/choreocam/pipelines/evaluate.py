@@ -627,24 +627,29 @@ def _aistpp_joints(path: Path) -> np.ndarray:
 
 
 class _Beats:
-    """Music beats per music id (cached), at 60 fps."""
+    """Music beats of a sequence (its own wav, else its song's) or of a music id, cached per wav, at 60 fps."""
 
     def __init__(self, music_dir: Path | None, source: str) -> None:
         self.music_dir, self.source = music_dir, source
-        self.cache: dict[str, np.ndarray] = {}
+        self.cache: dict[Path, np.ndarray] = {}
 
-    def __call__(self, music_id: str) -> np.ndarray | None:
+    def __call__(self, key: str) -> np.ndarray | None:
+        """``key``: an AIST++ sequence name or a music id."""
         if self.music_dir is None:
             return None
-        if music_id not in self.cache:
-            self.cache[music_id] = self._compute(music_id)
-        return self.cache[music_id]
+        if _SEQ_NAME.fullmatch(key):
+            from choreocam.data.aistpp import aistpp_music_path  # noqa: PLC0415
 
-    def _compute(self, music_id: str) -> np.ndarray:
+            wav, music_id = aistpp_music_path(key, self.music_dir), key.split("_")[4]
+        else:
+            wav, music_id = self.music_dir / f"{key}.wav", key
+        if wav not in self.cache:
+            self.cache[wav] = self._compute(wav, music_id)
+        return self.cache[wav]
+
+    def _compute(self, wav: Path, music_id: str) -> np.ndarray:
         from choreocam.audio.io import load_audio  # noqa: PLC0415
 
-        assert self.music_dir is not None
-        wav = self.music_dir / f"{music_id}.wav"
         if not wav.is_file():
             raise FormatError(f"{wav}: music file is missing (needed for the beat alignment score)")
         y, sr = load_audio(wav, sr=None)
@@ -786,7 +791,8 @@ def evaluate_dance_dirs(
         if mid is None:
             raise FormatError(f"{path_hint}: cannot tell the music from the name {seq.name!r}; name it after the "
                               "AIST++ sequence (gBR_sBM_cAll_d04_mBR0_ch02) or its music id (mBR0)")
-        b = beats(mid)
+        full = _SEQ_NAME.search(seq.name or "")
+        b = beats(full.group(0) if full else mid)
         seq.beats = None if b is None else b * seq.fps / 60.0
         return seq
 

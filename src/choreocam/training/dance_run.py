@@ -343,10 +343,12 @@ def _dry_run(stage: str, preset: str, music_features: str, window: int, vae_cfg:
 
 
 def _train_config(*, edge: bool, devices: int, precision: str, max_steps: int | None, max_minutes: float | None,
-                  batch_size: int, seed: int) -> Any:
+                  batch_size: int, seed: int, lr: float | None = None) -> Any:
     from choreocam.training.config import TrainConfig
 
     base = TrainConfig() if edge else TrainConfig(optimizer="adamw", lr=1e-4, weight_decay=0.01)  # spec §6.3 / §5.6
+    if lr is not None:
+        base = dataclasses.replace(base, lr=lr)
     return dataclasses.replace(base, devices=devices, precision=PRECISIONS[precision], max_steps=max_steps,
                                max_minutes=max_minutes, batch_size=batch_size, seed=seed, ema_warmup=True)
 
@@ -362,7 +364,7 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
                 devices: int = 1, precision: str = "32", max_steps: int | None = None,
                 max_minutes: float | None = None, batch_size: int = 64, resume: bool = False, dry_run: bool = False,
                 seed: int = 0, latent_tokens: int | None = None, latent_layout: str | None = None,
-                prediction: str | None = None) -> str:
+                prediction: str | None = None, lr: float | None = None) -> str:
     """``choreocam train dance-vae`` (``stage="dance-vae"``) and ``train dance`` (``stage="dance"``).
 
     Args:
@@ -380,6 +382,8 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
             token to it: ``latent_frames``, ``latent_music``).
         prediction: the latent denoiser's ``prediction`` (``eps``, the paper's; ``v``; ``x0``) instead of the
             preset's (the diffusion stage only; EDGE predicts x₀).
+        lr: the learning rate of every stage instead of the recipe's (1e-4 AdamW for EnchantDance, spec §5.6;
+            2e-4 Adan for EDGE).
 
     Raises:
         UsageError: bad options, a dataset of another layout, no step or time limit, a non-empty stage folder
@@ -414,6 +418,9 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
             raise UsageError("--prediction applies to the diffusion stage: `choreocam train dance`")
     if stage == "dance-vae" and edge:
         raise UsageError("EDGE has no VAE stage; train it with `choreocam train dance --preset edge`")
+    if lr is not None and (isinstance(lr, bool) or not isinstance(lr, (int, float)) or not math.isfinite(lr)
+                           or not 0 < lr <= 1):
+        raise UsageError(f"--lr must be a number in (0, 1], got {lr!r}")
     if precision not in PRECISIONS:
         raise UsageError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     try:
@@ -458,7 +465,7 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
             "dataset": str(data), "preset": preset}
     minutes = None if max_minutes is None else max_minutes / len(stages)
     cfg = _train_config(edge=edge, devices=devices, precision=precision, max_steps=max_steps, max_minutes=minutes,
-                        batch_size=batch_size, seed=seed)
+                        batch_size=batch_size, seed=seed, lr=lr)
     from choreocam.training.dance_tasks import (
         DanceVAETaskConfig,
         DanceWindowBatches,
