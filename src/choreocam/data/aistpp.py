@@ -453,7 +453,9 @@ FeatureFn = Callable[[Path, float], np.ndarray]
 def _default_feature_fn(kind: str) -> FeatureFn:
     def compute(path: Path, fps: float) -> np.ndarray:
         y, sr = load_audio(path, sr=None)
-        bpm = aistpp_music_bpm(path.stem) if kind == "fact35" else None  # FACT/EDGE's tempo prior
+        stem = path.stem  # <music_id>.wav, or <sequence>.wav (per-sequence wavs)
+        music_id = parse_aistpp_name(stem).music_id if stem.count("_") == 5 else stem
+        bpm = aistpp_music_bpm(music_id) if kind == "fact35" else None  # FACT/EDGE's tempo prior
         return music_features(y, sr=sr, fps=fps, kind=kind, start_bpm=bpm)
 
     return compute

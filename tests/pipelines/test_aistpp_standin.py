@@ -1,0 +1,156 @@
+"""Tests of choreocam.pipelines.aistpp_standin: stand-in songs for AIST++ motions, on beat with the motion."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile
+
+from choreocam.audio.aistpp import aistpp_music_bpm
+from choreocam.audio.beats import beats
+from choreocam.audio.io import load_audio
+from choreocam.core.errors import ConfigError, FormatError, UsageError
+from choreocam.data.aistpp import (
+    STANDIN_FORMAT,
+    AistppWindowDataset,
+    aistpp_music_path,
+    check_aistpp,
+    read_standin_marker,
+    write_aistpp_motion,
+    write_aistpp_splits,
+)
+from choreocam.pipelines.aistpp_standin import aistpp_sequence_phases, beat_phase, make_aistpp_standin_music
+
+#: (sequence, first beat in s): the motion's speed falls to zero at phase + k·T exactly
+SEQUENCES = {"gBR_sBM_cAll_d04_mBR0_ch01": 0.30, "gBR_sBM_cAll_d05_mBR0_ch02": 0.55,
+             "gHO_sBM_cAll_d19_mHO5_ch01": 0.10, "gHO_sBM_cAll_d20_mHO1_ch02": 0.25,
+             "gJB_sBM_cAll_d08_mJB5_ch01": 0.20}
+SECONDS = 9.0
+
+
+def _motion(phase: float, bpm: float, seconds: float = SECONDS) -> tuple[np.ndarray, np.ndarray]:
+    """Still pose, the root walking along x with speed A·(1 − cos(2π(t − φ)/T)): zero speed at the beats."""
+    t = np.arange(int(seconds * 60)) / 60.0
+    period = 60.0 / bpm
+    x = 0.4 * (t - period / (2 * np.pi) * np.sin(2 * np.pi * (t - phase) / period))
+    trans = np.stack([x, np.full_like(t, 0.9), np.zeros_like(t)], axis=1)
+    return np.zeros((t.size, 72)), trans
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    r = tmp_path_factory.mktemp("standin") / "aistpp"
+    (r / "motions").mkdir(parents=True)
+    for name, phase in SEQUENCES.items():
+        poses, trans = _motion(phase, aistpp_music_bpm(name.split("_")[4]))
+        write_aistpp_motion(r / "motions" / f"{name}.pkl", smpl_poses=poses, smpl_trans=trans, smpl_scaling=1.0)
+    names = list(SEQUENCES)
+    write_aistpp_splits(r, train=names[:3], test=names[3:], ignore=[])
+    return r
+
+
+@pytest.fixture(scope="module")
+def standin(root: Path) -> Path:
+    make_aistpp_standin_music(root, root / "music", seed=3, sr=16000)
+    return root / "music"
+
+
+def test_beat_phase_known_answers() -> None:
+    assert beat_phase([0.25, 0.75, 1.25, 2.75], 120) == pytest.approx((0.25, 1.0))
+    phase, r = beat_phase([0.49, 0.01, 1.0], 120.0)  # around the wrap: the circular mean is near 0
+    assert min(phase, 0.5 - phase) < 0.01 and r > 0.99
+    assert beat_phase([0.0, 0.25], 120)[1] == pytest.approx(0.0, abs=1e-12)  # opposite phases cancel
+    assert beat_phase([], 100) == (0.0, 0.0)
+    with pytest.raises(ConfigError, match="bpm must be a positive number"):
+        beat_phase([1.0], 0)
+    with pytest.raises(ConfigError, match="beat_times must be finite"):
+        beat_phase([math.nan], 90)
+
+
+def test_sequence_phases_find_the_motions_beats(root: Path) -> None:
+    phases = {p.name: p for p in aistpp_sequence_phases(root)}
+    assert set(phases) == set(SEQUENCES)
+    for name, expected in SEQUENCES.items():
+        p = phases[name]
+        period = 60.0 / p.bpm
+        err = (p.phase_s - expected + period / 2) % period - period / 2
+        assert abs(err) < 1.5 / 60, (name, p.phase_s, expected)  # within the detector's frame rounding
+        assert p.resultant > 0.95 and p.music_id == name.split("_")[4] and p.seconds == pytest.approx(SECONDS)
+
+
+def test_standin_songs_are_on_the_motions_beats(root: Path, standin: Path) -> None:
+    wavs = sorted(p.stem for p in standin.glob("*.wav"))
+    assert wavs == sorted(SEQUENCES)
+    for name, phase in SEQUENCES.items():
+        wav = standin / f"{name}.wav"
+        info = soundfile.info(str(wav))
+        assert info.channels == 1 and info.samplerate == 16000
+        assert SECONDS <= info.duration < SECONDS + 0.01
+        y, sr = load_audio(wav, sr=None)
+        bpm = aistpp_music_bpm(name.split("_")[4])
+        found = np.asarray(beats(y, sr=sr, fps=60.0, start_bpm=bpm).beat_frames) / 60.0
+        got, r = beat_phase(found, bpm)
+        period = 60.0 / bpm
+        assert abs((got - phase + period / 2) % period - period / 2) < 0.05, (name, got, phase)
+        assert r > 0.9
+    marker = read_standin_marker(standin)
+    assert marker["format"] == STANDIN_FORMAT and marker["seed"] == 3 and "not the AIST Dance DB" in marker["note"]
+    assert sorted(s["name"] for s in marker["sequences"]) == sorted(SEQUENCES)
+    assert marker["songs"]["mJB5"]["style"] == "ballad" and marker["songs"]["mHO5"]["bpm"] == 135.0
+
+
+def test_sequences_of_one_song_hear_the_same_song(root: Path, standin: Path) -> None:
+    a, _ = load_audio(standin / "gBR_sBM_cAll_d04_mBR0_ch01.wav", sr=None)
+    b, _ = load_audio(standin / "gBR_sBM_cAll_d05_mBR0_ch02.wav", sr=None)
+    # a starts (T − φ_a) s into the song, b (T − φ_b) s: b is φ_b − φ_a (≈ 0.25 s) behind, b[k + lag] == a[k]
+    phase = {s["name"]: s["phase_s"] for s in read_standin_marker(standin)["sequences"]}
+    lag = int(round((phase["gBR_sBM_cAll_d05_mBR0_ch02"] - phase["gBR_sBM_cAll_d04_mBR0_ch01"]) * 16000))
+    n = 16000 * 4
+    assert np.corrcoef(a[:n], b[lag:lag + n])[0, 1] > 0.99
+
+
+def test_readers_take_a_sequences_own_wav(root: Path, standin: Path, tmp_path: Path) -> None:
+    name = "gBR_sBM_cAll_d04_mBR0_ch01"
+    assert aistpp_music_path(name, standin) == standin / f"{name}.wav"
+    assert aistpp_music_path(name, tmp_path) == tmp_path / "mBR0.wav"  # the AIST Dance DB layout
+    report = check_aistpp(root)
+    assert report.ok and report.counts["music"] == "stand-in (procedural songs)"
+    assert any("stand-in songs" in w for w in report.warnings)
+    ds = AistppWindowDataset(root, split="train", protocol="enchantdance", music_kind="fact35")
+    assert len(ds) > 0 and ds[0].music.shape == (240, 35)
+
+
+def test_bad_inputs(root: Path, standin: Path, tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="exist"):
+        make_aistpp_standin_music(root, standin)  # the files exist, no force
+    with pytest.raises(UsageError, match="is the motions folder"):
+        make_aistpp_standin_music(root, root / "motions", force=True)
+    with pytest.raises(UsageError, match="no motions/ folder"):
+        make_aistpp_standin_music(tmp_path, tmp_path / "music")
+    with pytest.raises(ConfigError, match="seed must be"):
+        make_aistpp_standin_music(root, tmp_path / "m", seed=-1)
+    with pytest.raises(ConfigError, match="sr must be"):
+        make_aistpp_standin_music(root, tmp_path / "m", sr=100)
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "standin.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(FormatError, match="not a stand-in music marker"):
+        read_standin_marker(tmp_path / "bad")
+    assert read_standin_marker(tmp_path) is None
+
+
+def test_the_command_line(root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from choreocam.cli.main import main
+
+    out = tmp_path / "music"
+    assert main(["data", "standin-music", str(root), "-o", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "wrote 5 stand-in songs (procedural, 4 music ids" in text and "label what you train" in text
+    assert len(list(out.glob("*.wav"))) == 5
+    assert main(["data", "standin-music", str(root), "-o", str(out), "--quiet"]) == 2  # exists, no --force
+    assert "--force" in capsys.readouterr().err
+    assert main(["data", "standin-music", str(tmp_path / "none"), "-o", str(tmp_path / "m2"), "--quiet"]) == 2
+    assert "no motions/ folder" in capsys.readouterr().err
