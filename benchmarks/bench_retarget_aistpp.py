@@ -4,8 +4,8 @@
 
 Takes ``--n`` sequences of the AIST++ annotations (the ignore list left out), spread over the ten genres with
 basic (``sBM``) and advanced (``sFM``: floor work, spins, fast arms) dances alternating, retargets each with
-:func:`choreocam.convert.smpl_retarget.smpl_to_vmd` (legs by FK, by IK, and by IK seeded with the FK
-pose) onto the built-in mannequin and the
+:func:`choreocam.convert.smpl_retarget.smpl_to_vmd` (legs by FK, by FK with the ankles planted on the SMPL
+ankles, by IK, and by IK seeded with the FK pose) onto the built-in mannequin and the
 given models (default: ``miku_v2.pmd`` of ``../shared/samples`` when present), plays the VMD back with
 :func:`choreocam.convert.mmd_playback.bake_motion` and reports, over all frames of all sequences:
 
@@ -13,8 +13,8 @@ given models (default: ``miku_v2.pmd`` of ``../shared/samples`` when present), p
   (:func:`choreocam.convert.smpl_retarget.retarget_report`), worst bones first;
 * the root and ankle position errors (cm, through the retargeting scale);
 * feet: during the frames in which the SMPL ankle is planted (below 5 cm above its lowest point, slower than
-  0.2 m/s), the played ankle's mean horizontal speed (cm/s: skating the retargeting added) and the fraction of
-  planted frames in which it slides faster than 0.2 m/s;
+  0.2 m/s), the played ankle's mean horizontal speed (cm/s, beside the SMPL ankle's own: the difference is the
+  skating the retargeting added) and the fraction of planted frames in which it slides faster than 0.2 m/s;
 * floor: the fraction of frames with an ankle more than 1 cm below its rest height (penetration) and the
   deepest (cm).
 """
@@ -77,7 +77,7 @@ def feet(model, vmd, poses: np.ndarray, trans: np.ndarray, scale: float) -> dict
     sm = np.asarray(smpl_forward_kinematics(poses[::2], trans[::2], add_pelvis_rest=True))  # 30 fps, metres, y-up
     n = min(len(sm), baked.n_frames)
     rest = bake_motion(model, type(vmd).new(), fps=30.0, n_frames=1).positions[0]
-    out = {"planted_speed_cm_s": [], "slide_fraction": [], "penetration_fraction": [], "deepest_cm": []}
+    out = {"planted_speed_cm_s": [], "smpl_planted_speed_cm_s": [], "slide_fraction": [], "penetration_fraction": [], "deepest_cm": []}
     for side, smpl_joint in (("左", 7), ("右", 8)):
         b = names.index(side + "足首")
         mmd = baked.positions[:n, b].astype(np.float64) / scale * 100.0  # cm
@@ -88,6 +88,7 @@ def feet(model, vmd, poses: np.ndarray, trans: np.ndarray, scale: float) -> dict
         v_mmd = np.linalg.norm(np.diff(mmd[:, [0, 2]], axis=0), axis=1) * 30.0  # cm/s
         if planted.any():
             out["planted_speed_cm_s"].append(float(v_mmd[planted].mean()))
+            out["smpl_planted_speed_cm_s"].append(float(v_src[planted].mean()) * 100.0)
             out["slide_fraction"].append(float((v_mmd[planted] > PLANT_SPEED_MS * 100).mean()))
         below = rest[b, 1] / scale * 100.0 - mmd[:, 1]
         out["penetration_fraction"].append(float((below > PENETRATION_CM).mean()))
@@ -101,6 +102,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--model", action="append", default=None, help="PMX/PMD models (repeat)")
     ap.add_argument("--worst", type=int, default=8, help="bones shown per model and leg mode")
+    ap.add_argument("--legs", nargs="+", default=["fk", "planted", "ik", "ik+seed"],
+                    help="leg modes (fk, planted, ik; ik+seed: ik seeded with the FK pose)")
     args = ap.parse_args()
     if not args.aistpp:
         sys.exit("give --aistpp or set CHOREOCAM_AISTPP")
@@ -116,11 +119,11 @@ def main() -> None:
     print(f"{len(names)} AIST++ sequences ({minutes:.1f} min, "
           f"{sum('_sFM_' in n for n in names)} advanced): {', '.join(names)}\n")
     print("| model | legs | bones | p95 angle (°) | worst max angle (°) | root err (cm) | ankle err p95 (cm) | "
-          "planted ankle speed (cm/s) | slides | below floor | deepest (cm) | s |")
+          "planted ankle speed (cm/s; SMPL's) | slides | below floor | deepest (cm) | s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     worst_tables = []
     for label, model in models:
-        for mode in ("fk", "ik", "ik+seed"):
+        for mode in args.legs:
             legs, seed_ik = mode.split("+")[0], mode.endswith("+seed")
             t0 = time.perf_counter()
             cos, bones, root_err, ankle_err, foot = [], None, [], [], []
@@ -144,7 +147,7 @@ def main() -> None:
             deepest = max(d["deepest_cm"] for d in foot)
             print(f"| {label} | {mode} | {len(bones)} | {np.median(p95):.1f} (median bone) | {mx.max():.1f} "
                   f"({bones[int(mx.argmax())]}) | {np.percentile(np.concatenate(root_err), 95):.2f} | "
-                  f"{np.nanpercentile(np.concatenate(ankle_err), 95):.2f} | {f['planted_speed_cm_s']:.1f} | "
+                  f"{np.nanpercentile(np.concatenate(ankle_err), 95):.2f} | {f['planted_speed_cm_s']:.1f} ({f['smpl_planted_speed_cm_s']:.1f}) | "
                   f"{100 * f['slide_fraction']:.1f} % | {100 * f['penetration_fraction']:.1f} % | {deepest:.1f} | "
                   f"{time.perf_counter() - t0:.0f} |")
             order = np.argsort(-p95)[: args.worst]

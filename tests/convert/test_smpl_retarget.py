@@ -109,10 +109,11 @@ def test_root_path_scaled_and_groove() -> None:
 
 
 def test_rest_pose_maps_to_the_aligned_offsets() -> None:
-    """The SMPL T-pose plays as the MMD model with its bones turned onto SMPL's rest directions."""
+    """The SMPL T-pose plays as the MMD model with its bones turned onto SMPL's rest directions (FK legs: the
+    planted ones also move the ankles to SMPL's stance width)."""
     rot, trans = _rest()
     model = _mannequin()
-    vmd = smpl_to_vmd((rot, trans), fps=30.0, model=model)
+    vmd = smpl_to_vmd((rot, trans), fps=30.0, model=model, legs="fk")
     baked = bake_motion(model, vmd, n_frames=3)
     idx = {n: i for i, n in enumerate(baked.bone_names)}
     p = baked.positions[0].astype(np.float64)
@@ -147,6 +148,63 @@ def test_ik_legs_land_the_ankles() -> None:
     names = set(vmd.bone_names())
     assert {"左足ＩＫ", "右足ＩＫ"} <= names and not names & {"左足", "左ひざ", "左足首"}
     assert vmd.ik == []
+
+
+# -- planted legs: FK legs, the ankles put on the SMPL ankles ------------------------------------------------
+def test_planted_legs_land_the_ankles_where_fk_misses_them() -> None:
+    """With a scale that makes the model's legs longer than the mapped SMPL legs, FK feet land elsewhere (and so
+    slide); the planted legs put the ankles on the targets, bend the knees the same way, keep the feet."""
+    frames = _dance("BR")
+    scale = 0.9 * default_scale()
+    fk = retarget_report(frames, fps=60.0, legs="fk", scale=scale)
+    planted = retarget_report(frames, fps=60.0, legs="planted", scale=scale)
+    assert np.nanmax(fk.ankle_error) > 0.3  # MMD units: the check can fail
+    assert np.nanmax(planted.ankle_error) < 1e-3
+    angle = planted.max_angle_deg()
+    for bone in ("上半身", "頭", "左腕", "右ひじ", "下半身"):  # not a leg: as FK, exact
+        assert planted.min_cosine()[bone] > 0.9999, bone
+    for bone in ("左足", "右足", "左ひざ", "右ひざ"):  # the legs swing a little, never flip
+        assert angle[bone] < 25.0, (bone, angle[bone])
+    for bone in ("左足首", "右足首"):  # the foot keeps its FK world rotation
+        assert planted.min_cosine()[bone] > COS_FK, (bone, angle[bone])
+    vmd = smpl_to_vmd(frames, fps=60.0, legs="planted")
+    assert {"左足", "左ひざ", "左足首", "左つま先"} <= set(vmd.bone_names())
+    assert vmd.ik and not any(vmd.ik[0].bones["enabled"])  # leg IK off, as fk
+
+
+def test_planted_knees_bend_where_the_smpl_knees_bend() -> None:
+    """A deep squat with the knees bent forward, and one with them bent backwards (impossible for a human, but a
+    flip test): the planted knee follows the SMPL knee's side in both, where a solver from the rest pose would not."""
+    from choreocam.geometry.rotations import axis_angle_to_matrix
+
+    rot, trans = _rest(2)
+    for k, sign in enumerate((1.0, -1.0)):
+        bend = sign * 1.2
+        for hip, knee, ankle in ((1, 4, 7), (2, 5, 8)):
+            rot[k, hip] = axis_angle_to_matrix(np.array([-bend, 0.0, 0.0]))
+            rot[k, knee] = axis_angle_to_matrix(np.array([2 * bend, 0.0, 0.0]))
+            rot[k, ankle] = axis_angle_to_matrix(np.array([-bend, 0.0, 0.0]))
+    trans[:, 1] -= 0.2
+    scale = 0.9 * default_scale()
+    rep = retarget_report((rot, trans), fps=30.0, legs="planted", scale=scale)
+    assert np.nanmax(rep.ankle_error) < 1e-3
+    vmd = smpl_to_vmd((rot, trans), fps=30.0, legs="planted", scale=scale)
+    model = _mannequin()
+    baked = bake_motion(model, vmd, fps=30.0, n_frames=2)
+    idx = {n: i for i, n in enumerate(baked.bone_names)}
+    p = baked.positions.astype(np.float64)  # the played model faces +z, as the SMPL dancer
+    for k, sign in enumerate((1.0, -1.0)):
+        for s in ("左", "右"):
+            hip, knee, ankle = (p[k, idx[s + b]] for b in ("足", "ひざ", "足首"))
+            out_of_line = knee - (hip + ankle) / 2
+            assert np.sign(out_of_line[2]) == sign, (k, s, out_of_line)
+
+
+def test_planted_legs_need_the_leg_bones() -> None:
+    model = build_mannequin()
+    model.skeleton.names[model.skeleton.names.index("左ひざ")] = "knee"
+    with pytest.raises(FormatError, match="legs='planted' needs the bones"):
+        smpl_to_vmd(_rest(2), fps=30.0, model=model, legs="planted")
 
 
 def test_fps_resampling_matches_a_30_fps_input() -> None:
@@ -240,3 +298,6 @@ def test_sample_models_play_the_retarget(parts) -> None:
     assert rep.root_error.max() < 1e-3
     ik = retarget_report(frames, fps=60.0, model=model, legs="ik", seed_ik=True)
     assert np.nanmax(ik.ankle_error) < 0.05
+    planted = retarget_report(frames, fps=60.0, model=model, legs="planted")
+    assert np.nanmax(planted.ankle_error) < 1e-3
+    assert planted.min_cosine()["上半身"] > 0.9999

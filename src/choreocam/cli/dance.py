@@ -16,7 +16,7 @@ __all__ = ["film_dance_model"]
 
 
 def film_dance_model(song: Path, out_dir: Path, *, dance_model: Path, genre: str = "auto",
-                     genre_checkpoint: Path | None = None, dance_steps: int = 50, legs: str = "fk",
+                     genre_checkpoint: Path | None = None, dance_steps: int = 50, legs: str = "planted",
                      model: Path | None = None, music_offset: float = 0, seed: int = 0, show_progress: bool = True,
                      **film_options: Any) -> str:
     """``choreocam film SONG --dance-model RUN``: generate the dance, retarget it (onto ``model`` or the mannequin)

@@ -669,7 +669,8 @@ def dance_generate_cmd(
     guidance: Annotated[float | None, typer.Option("--guidance", help="Guidance weight (default per model).")]
     = None,
     model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD to retarget a .vmd onto.")] = None,
-    legs: Annotated[str, typer.Option("--legs", help="fk or ik (.vmd).")] = "fk",
+    legs: Annotated[str, typer.Option("--legs", help="planted (FK legs, ankles on the dance's ankles: no foot "
+                                      "sliding), fk or ik (.vmd).")] = "planted",
     force: Force = False,
 ) -> None:
     """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""

@@ -31,7 +31,12 @@ How (all vectorized over frames; loops run over joints and bones only):
    per metre) defaults to the ratio of the leg lengths (thigh + shin) of the model and of SMPL.
 6. **Legs**: ``legs="fk"`` writes the leg rotations and an IK-off record (VMD IK section, frame 0) for
    every IK chain of the model that moves a mapped bone (左足ＩＫ, 右足ＩＫ, つま先ＩＫ, …), so the FK
-   rotations play as written. ``legs="ik"`` writes no leg rotations: 左足ＩＫ/右足ＩＫ are translated to
+   rotations play as written. The MMD legs' proportions differ from SMPL's (thigh/shin ratio, hip width), so FK
+   feet slide where the SMPL feet are planted (real AIST++: about 4–7 % of the planted frames faster than 20 cm/s).
+   ``legs="planted"`` (the default) starts from the FK legs and turns 足 and ひざ in closed form (two-bone IK) so
+   that each ankle lands on the mapped SMPL ankle: the knee stays in the plane of the hip, the ankle and the FK
+   knee (it bends where the SMPL knee bends, never flips), 足首 keeps its FK world rotation, and the IK-off record
+   is written as with ``fk``. ``legs="ik"`` writes no leg rotations: 左足ＩＫ/右足ＩＫ are translated to
    the mapped SMPL ankle positions and rotated like the SMPL foot (``W_足首``), which swings their child
    つま先ＩＫ so the toes point where the SMPL foot points; the model's own IK solves the legs
    (``seed_ik=True`` also writes the FK leg rotations as the solver's starting pose).
@@ -71,6 +76,7 @@ from choreocam.geometry.smpl import SMPL_N_JOINTS, SMPL_PARENTS, SMPL_REST_OFFSE
 __all__ = [
     "BONE_MAP",
     "DEFAULT_ANKLE_HEIGHT",
+    "LEG_MODES",
     "VMD_FPS",
     "BoneMapping",
     "RetargetReport",
@@ -80,6 +86,8 @@ __all__ = [
 ]
 
 VMD_FPS = 30.0
+#: The ``legs`` modes of :func:`smpl_to_vmd`.
+LEG_MODES = ("fk", "planted", "ik")
 #: Height of a planted SMPL ankle joint above the floor, metres (choreocam's SMPL dances).
 DEFAULT_ANKLE_HEIGHT = 0.09
 _UP = np.array([0.0, 1.0, 0.0])
@@ -265,7 +273,7 @@ def _make_plan(model: MmdModel, *, legs: str, scale: float | None, ankle_height:
     if not isinstance(model, MmdModel):
         raise ConfigError(f"model: expected an MmdModel (choreocam.formats.model.read_model), "
                           f"got {type(model).__name__}")
-    legs = _check_choice("legs", legs, ("fk", "ik"))
+    legs = _check_choice("legs", legs, LEG_MODES)
     if isinstance(ankle_height, bool) or not isinstance(ankle_height, numbers.Real) or not math.isfinite(ankle_height):
         raise ConfigError(f"ankle_height = {ankle_height!r}: expected a finite number of metres")
     sk = model.skeleton
@@ -285,7 +293,7 @@ def _make_plan(model: MmdModel, *, legs: str, scale: float | None, ankle_height:
             continue  # spine2 → 上半身 takes over (_SINGLE_TORSO)
         if m.bone == "上半身" and "上半身2" not in index:
             m = _SINGLE_TORSO
-        if m.fk_only and legs != "fk":
+        if m.fk_only and legs == "ik":
             continue
         if m.leg and legs == "ik" and not seed_ik:
             continue
@@ -331,7 +339,9 @@ def _make_plan(model: MmdModel, *, legs: str, scale: float | None, ankle_height:
     hip_off = (o[1] + o[2]) / 2
     ankle_drop = ((o[1] + o[4] + o[7]) + (o[2] + o[5] + o[8]))[1] / 2  # pelvis → mean ankle, y
     hip_ref = hip_off + np.array([0.0, ankle_height - ankle_drop, 0.0])
-    if legs == "fk":
+    if legs == "planted" and not all(s + n in index for s in ("左", "右") for n in ("足", "ひざ", "足首")):
+        raise FormatError("legs='planted' needs the bones 足, ひざ and 足首 of both legs; use legs='fk'")
+    if legs in ("fk", "planted"):
         link_bones = {index[m.bone] for m in maps}
         ik_bones = [names[c.bone] for c in sk.ik if any(lk.bone in link_bones for lk in c.links)
                     or c.target in link_bones]
@@ -368,10 +378,6 @@ def _retarget(plan: _Plan, frames: Any, fps: float, up: str | None) -> _Retarget
     rot, trans = _resample(rot, trans, fps)
     g, p = _smpl_fk(rot, trans)
     world = {m.bone: g[:, m.joint] @ plan.align[m.bone] for m in plan.maps}
-    local = {}
-    for m in plan.maps:
-        anc = plan.ancestor[m.bone]
-        local[m.bone] = world[m.bone] if anc is None else np.swapaxes(world[anc], -1, -2) @ world[m.bone]
     # root: the model's hip midpoint on the mapped SMPL hip midpoint
     target_hip = _to_mmd_points(plan, (p[:, 1] + p[:, 2]) / 2)
     lower = plan.rest[plan.index["下半身"]]
@@ -383,6 +389,12 @@ def _retarget(plan: _Plan, frames: Any, fps: float, up: str | None) -> _Retarget
         groove[:, 1] = center[:, 1]
         center = center.copy()
         center[:, 1] = 0.0
+    if plan.legs == "planted":
+        _plant_legs(plan, world, center, groove, p)
+    local = {}
+    for m in plan.maps:
+        anc = plan.ancestor[m.bone]
+        local[m.bone] = world[m.bone] if anc is None else np.swapaxes(world[anc], -1, -2) @ world[m.bone]
     ik_t: dict[str, np.ndarray] = {}
     ik_r: dict[str, np.ndarray] = {}
     if plan.legs == "ik":
@@ -394,6 +406,89 @@ def _retarget(plan: _Plan, frames: Any, fps: float, up: str | None) -> _Retarget
                                 SMPL_REST_OFFSETS[10 + k]) if s + "つま先" in plan.index else np.eye(3)
             ik_r[bone] = g[:, 7 + k] @ foot_align
     return _Retarget(rot, trans, g, p, world, local, center, groove, ik_t, ik_r)
+
+
+def _align_batch(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotations (F, 3, 3) taking directions ``u`` (F, 3) to ``v`` (F, 3) (Rodrigues)."""
+    u, v = _unit(u), _unit(v)
+    axis = np.cross(u, v)
+    s = np.linalg.norm(axis, axis=-1)
+    c = np.sum(u * v, axis=-1)
+    anti = (s < 1e-9) & (c < 0)
+    # antiparallel: half a turn about a unit axis perpendicular to u (R = I + 2[a]ₓ²)
+    perp = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    axis = np.where(anti[:, None], _unit(perp), axis)
+    k = np.zeros(u.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    # R = I + [a]ₓ + [a]ₓ² (1 − c)/s², with a = u × v (|a| = s = sin θ)
+    factor = np.where(anti, 2.0, np.where(s < 1e-12, 0.0, (1.0 - c) / np.where(s < 1e-12, 1.0, s) ** 2))
+    linear = np.where(anti, 0.0, 1.0)
+    return np.eye(3) + k * linear[:, None, None] + (k @ k) * factor[:, None, None]
+
+
+def _bone_origin(plan: _Plan, world: dict[str, np.ndarray], translations: dict[str, np.ndarray],
+                 bone: str, n: int) -> np.ndarray:
+    """World origins (F, 3) of ``bone`` on the model: its ancestors' rest offsets, turned by their world rotations
+    (a mapped bone's ``W``; an unmapped bone at rest turns like its parent) and moved by their translation keys."""
+    chain = []
+    b = plan.index[bone]
+    while b >= 0 and len(chain) <= len(plan.names):
+        chain.append(b)
+        b = int(plan.parents[b])
+    pos = np.zeros((n, 3))
+    rot = np.broadcast_to(np.eye(3), (n, 3, 3))
+    parent = -1
+    for b in reversed(chain):
+        name = plan.names[b]
+        offset = plan.rest[b] - (plan.rest[parent] if parent >= 0 else 0.0)
+        if name in translations:
+            offset = offset + translations[name]
+        pos = pos + np.einsum("fij,fj->fi", rot, np.broadcast_to(offset, (n, 3)))
+        rot = world.get(name, rot)
+        parent = b
+    return pos
+
+
+def _plant_legs(plan: _Plan, world: dict[str, np.ndarray], center: np.ndarray, groove: np.ndarray | None,
+                p: np.ndarray) -> None:
+    """``legs="planted"``: turn 足 and ひざ of the FK pose so that each ankle lands on the mapped SMPL ankle.
+
+    Two-bone IK in closed form, frame by frame (vectorized): the knee stays in the plane of the hip, the target
+    ankle and the FK knee (so it bends where the SMPL knee bends: no flips), the thigh and the shin swing by the
+    smallest rotations (their twist stays the FK one), 足首 keeps its FK world rotation (the foot points where the
+    SMPL foot points). A target out of the leg's reach is approached along the hip → target line.
+    """
+    n = center.shape[0]
+    translations = {"センター": center} | ({"グルーブ": groove} if groove is not None else {})
+    forward = np.einsum("fij,j->fi", world["下半身"], [0.0, 0.0, 1.0])
+    for k, s in enumerate(("左", "右")):
+        hip_b, knee_b, ankle_b = (plan.index[s + b] for b in ("足", "ひざ", "足首"))
+        thigh_rest = plan.rest[knee_b] - plan.rest[hip_b]
+        shin_rest = plan.rest[ankle_b] - plan.rest[knee_b]
+        l1, l2 = float(np.linalg.norm(thigh_rest)), float(np.linalg.norm(shin_rest))
+        hip = _bone_origin(plan, world, translations, s + "足", n)
+        target = _to_mmd_points(plan, p[:, 7 + k])
+        w_hip, w_knee = world[s + "足"], world[s + "ひざ"]
+        thigh_fk = np.einsum("fij,j->fi", w_hip, thigh_rest)
+        d = target - hip
+        dist = np.linalg.norm(d, axis=-1)
+        u = d / np.maximum(dist, 1e-12)[:, None]
+        dc = np.clip(dist, abs(l1 - l2) + 1e-6 * (l1 + l2), (l1 + l2) * (1 - 1e-6))
+        cos_a = np.clip((l1**2 + dc**2 - l2**2) / (2 * l1 * dc), -1.0, 1.0)
+        sin_a = np.sqrt(1.0 - cos_a**2)
+        pole = thigh_fk - np.sum(thigh_fk * u, axis=-1, keepdims=True) * u
+        fallback = forward - np.sum(forward * u, axis=-1, keepdims=True) * u  # a straight FK leg: bend forward
+        weak = np.linalg.norm(pole, axis=-1) < 1e-3 * l1
+        pole = np.where(weak[:, None], fallback, pole)
+        v = pole / np.maximum(np.linalg.norm(pole, axis=-1, keepdims=True), 1e-12)
+        knee = hip + l1 * (cos_a[:, None] * u + sin_a[:, None] * v)
+        ankle = hip + dc[:, None] * u
+        r1 = _align_batch(thigh_fk, knee - hip)
+        new_hip = r1 @ w_hip
+        shin_carried = np.einsum("fij,j->fi", r1 @ w_knee, shin_rest)
+        new_knee = _align_batch(shin_carried, ankle - knee) @ (r1 @ w_knee)
+        world[s + "足"], world[s + "ひざ"] = new_hip, new_knee
 
 
 # -- VMD keys --------------------------------------------------------------------------------------
@@ -419,7 +514,7 @@ def smpl_to_vmd(
     *,
     fps: float,
     model: MmdModel | None = None,
-    legs: Literal["fk", "ik"] = "fk",
+    legs: Literal["fk", "planted", "ik"] = "planted",
     scale: float | None = None,
     up: str | None = None,
     model_name: str | None = None,
@@ -435,8 +530,9 @@ def smpl_to_vmd(
             translation (F, 3) metres)`` pair (axis-angle ``(F, 24, 3)`` / ``(F, 72)`` also accepted).
         fps: frame rate of ``frames``; the VMD has one key per bone per 30-fps frame (resampled when ≠ 30).
         model: the target model (default :func:`~choreocam.convert.mannequin.build_mannequin`).
-        legs: ``"fk"`` (leg rotations, leg IK switched off in the VMD IK section) or ``"ik"``
-            (足ＩＫ positions from the SMPL ankles, no leg rotations).
+        legs: ``"planted"`` (default: FK leg rotations turned so the ankles land on the SMPL ankles, leg IK
+            switched off), ``"fk"`` (the SMPL leg rotations as they are, leg IK switched off in the VMD IK section)
+            or ``"ik"`` (足ＩＫ positions from the SMPL ankles, no leg rotations: the model's IK solves the legs).
         scale: MMD units per metre (default :func:`default_scale` of ``model``).
         up: the input's up axis (default ``frames.up``, else ``"y"``).
         model_name: the VMD's target model name (default ``model.name``; MMD ignores it).
@@ -453,7 +549,8 @@ def smpl_to_vmd(
     Raises:
         ConfigError: bad frames (shapes, non-rotation matrices, non-finite values), ``fps``, ``legs``,
             ``scale``, ``up``, ``ankle_height`` or ``model``.
-        FormatError: the model lacks センター, 下半身 or 上半身 (or the IK bones for ``legs="ik"``).
+        FormatError: the model lacks センター, 下半身 or 上半身 (or the IK bones for ``legs="ik"``, the leg bones for
+            ``legs="planted"``).
     """
     fps = check_fps(fps)
     model = build_mannequin() if model is None else model
@@ -473,7 +570,7 @@ def _to_vmd(plan: _Plan, r: _Retarget, model_name: str) -> VmdMotion:
     parts += [_bone_keys(b, r.ik_translation[b], r.ik_rotation[b]) for b in r.ik_translation]
     motion = VmdMotion.new(model_name=model_name, version=2)
     motion.bones = np.concatenate(parts)
-    if plan.legs == "fk" and plan.ik_bones:
+    if plan.legs in ("fk", "planted") and plan.ik_bones:
         ik = np.zeros(len(plan.ik_bones), IK_BONE_DTYPE)
         ik["name"] = [encode_fixed_name(b, 20, what="VMD IK bone name") for b in plan.ik_bones]
         ik["enabled"] = 0
@@ -518,7 +615,7 @@ def retarget_report(
     fps: float,
     model: MmdModel | None = None,
     motion: VmdMotion | None = None,
-    legs: Literal["fk", "ik"] = "fk",
+    legs: Literal["fk", "planted", "ik"] = "planted",
     scale: float | None = None,
     up: str | None = None,
     ankle_height: float = DEFAULT_ANKLE_HEIGHT,

@@ -63,7 +63,7 @@ from torch import Tensor
 
 from choreocam.convert.long_mode import blend_windows, crossfade_weights, inpaint_sources, long_windows
 from choreocam.convert.smpl_export import check_fps, smpl_arrays, smpl_to_amass_npz, smpl_to_bvh
-from choreocam.convert.smpl_retarget import smpl_to_vmd
+from choreocam.convert.smpl_retarget import LEG_MODES, smpl_to_vmd
 from choreocam.core.errors import ConfigError, UsageError
 from choreocam.core.paths import PathLike
 from choreocam.data.normalize import Normalizer
@@ -777,12 +777,13 @@ def edit_dance(
 
 
 # -- exports -----------------------------------------------------------------------------------------------
-def write_dance(dance: Any, path: PathLike, *, model: MmdModel | None = None, legs: str = "fk",
+def write_dance(dance: Any, path: PathLike, *, model: MmdModel | None = None, legs: str = "planted",
                 fps: float | None = None) -> Path:
     """Write a dance by the file's suffix, atomically.
 
     * ``.vmd``: retargeted onto the MMD standard skeleton (:func:`~choreocam.convert.smpl_retarget.smpl_to_vmd`)
-      of ``model`` (default: the mannequin), ``legs`` ``"fk"`` (default) or ``"ik"``; 30 fps keys.
+      of ``model`` (default: the mannequin), ``legs`` ``"planted"`` (default: FK legs with the ankles on the dance's
+      ankles), ``"fk"`` or ``"ik"``; 30 fps keys.
     * ``.bvh``: the SMPL skeleton, centimetres, y-up (:func:`~choreocam.convert.smpl_export.smpl_to_bvh`).
     * ``.npz``: AMASS-style (:func:`~choreocam.convert.smpl_export.smpl_to_amass_npz`).
 
@@ -790,7 +791,7 @@ def write_dance(dance: Any, path: PathLike, *, model: MmdModel | None = None, le
         dance: a :class:`GeneratedDance` (or any SMPL motion :func:`smpl_arrays` reads, with ``fps``).
         path: the output file.
         model: the MMD model to retarget onto (``.vmd`` only).
-        legs: ``"fk"`` or ``"ik"`` (``.vmd`` only).
+        legs: ``"planted"``, ``"fk"`` or ``"ik"`` (``.vmd`` only; :data:`~choreocam.convert.smpl_retarget.LEG_MODES`).
         fps: frame rate (default ``dance.fps``).
 
     Returns:
@@ -811,8 +812,8 @@ def write_dance(dance: Any, path: PathLike, *, model: MmdModel | None = None, le
         raise ConfigError("write_dance: give fps (the dance has no fps attribute)")
     rate = check_fps(rate)
     if suffix == ".vmd":
-        if legs not in ("fk", "ik"):
-            raise ConfigError(f"legs must be 'fk' or 'ik', got {legs!r}")
+        if legs not in LEG_MODES:
+            raise ConfigError(f"legs must be one of {', '.join(LEG_MODES)}, got {legs!r}")
         write_vmd(smpl_to_vmd(dance, fps=rate, model=model, legs=legs), p)  # type: ignore[arg-type]
         return p
     if suffix == ".bvh":

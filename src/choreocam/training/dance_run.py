@@ -563,7 +563,7 @@ def describe_dance(dance: Any, loaded: Any, steps: int, seed: int) -> str:
 
 def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = "auto",
                    genre_checkpoint: Path | None = None, seconds: float | None = None, seed: int = 0,
-                   steps: int = 50, guidance: float | None = None, model: Path | None = None, legs: str = "fk",
+                   steps: int = 50, guidance: float | None = None, model: Path | None = None, legs: str = "planted",
                    progress: Any = None, force: bool = False) -> str:
     """``choreocam dance generate``: a dance for a song from a ``train dance`` run, written by suffix
     (``.vmd`` retargeted onto ``model`` or the mannequin, ``.bvh`` SMPL skeleton, ``.npz`` AMASS).
@@ -577,7 +577,7 @@ def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = 
         genre_checkpoint: a run of ``choreocam genre train``.
         seconds: only the first this many seconds of the song (default: all of it).
         seed, steps, guidance: sampling (guidance None: the model family's default).
-        model: PMX/PMD to retarget a ``.vmd`` onto. legs: ``fk`` or ``ik`` (``.vmd``).
+        model: PMX/PMD to retarget a ``.vmd`` onto. legs: ``planted`` (default), ``fk`` or ``ik`` (``.vmd``).
         progress: called with ``(step, total)``.
 
     Raises:
@@ -589,8 +589,10 @@ def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = 
     output = Path(output)
     if output.suffix.lower() not in DANCE_SUFFIXES:
         raise UsageError(f"{output}: -o must end in {', '.join(DANCE_SUFFIXES)}")
-    if legs not in ("fk", "ik"):
-        raise UsageError(f"--legs must be fk or ik, got {legs!r}")
+    from choreocam.convert.smpl_retarget import LEG_MODES
+
+    if legs not in LEG_MODES:
+        raise UsageError(f"--legs must be one of {', '.join(LEG_MODES)}, got {legs!r}")
     check_output(output, force=force, inputs=[music, model])
     mmd_model = None
     if model is not None:
