@@ -77,7 +77,8 @@ def feet(model, vmd, poses: np.ndarray, trans: np.ndarray, scale: float) -> dict
     sm = np.asarray(smpl_forward_kinematics(poses[::2], trans[::2], add_pelvis_rest=True))  # 30 fps, metres, y-up
     n = min(len(sm), baked.n_frames)
     rest = bake_motion(model, type(vmd).new(), fps=30.0, n_frames=1).positions[0]
-    out = {"planted_speed_cm_s": [], "smpl_planted_speed_cm_s": [], "slide_fraction": [], "penetration_fraction": [], "deepest_cm": []}
+    out: dict[str, list[float]] = {"planted_speed_cm_s": [], "smpl_planted_speed_cm_s": [], "slide_fraction": [],
+                                   "penetration_fraction": [], "deepest_cm": []}
     for side, smpl_joint in (("左", 7), ("右", 8)):
         b = names.index(side + "足首")
         mmd = baked.positions[:n, b].astype(np.float64) / scale * 100.0  # cm
@@ -147,7 +148,8 @@ def main() -> None:
             deepest = max(d["deepest_cm"] for d in foot)
             print(f"| {label} | {mode} | {len(bones)} | {np.median(p95):.1f} (median bone) | {mx.max():.1f} "
                   f"({bones[int(mx.argmax())]}) | {np.percentile(np.concatenate(root_err), 95):.2f} | "
-                  f"{np.nanpercentile(np.concatenate(ankle_err), 95):.2f} | {f['planted_speed_cm_s']:.1f} ({f['smpl_planted_speed_cm_s']:.1f}) | "
+                  f"{np.nanpercentile(np.concatenate(ankle_err), 95):.2f} | {f['planted_speed_cm_s']:.1f} "
+                  f"({f['smpl_planted_speed_cm_s']:.1f}) | "
                   f"{100 * f['slide_fraction']:.1f} % | {100 * f['penetration_fraction']:.1f} % | {deepest:.1f} | "
                   f"{time.perf_counter() - t0:.0f} |")
             order = np.argsort(-p95)[: args.worst]
