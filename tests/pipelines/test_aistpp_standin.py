@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from choreocam.data.aistpp import (
     write_aistpp_motion,
     write_aistpp_splits,
 )
-from choreocam.pipelines.aistpp_standin import aistpp_sequence_phases, beat_phase, make_aistpp_standin_music
+from choreocam.pipelines.aistpp_standin import aistpp_sequence_phases, envelope_phase, make_aistpp_standin_music
 
 #: (sequence, first beat in s): the motion's speed falls to zero at phase + k·T exactly
 SEQUENCES = {"gBR_sBM_cAll_d04_mBR0_ch01": 0.30, "gBR_sBM_cAll_d05_mBR0_ch02": 0.55,
@@ -59,16 +58,34 @@ def standin(root: Path) -> Path:
     return root / "music"
 
 
-def test_beat_phase_known_answers() -> None:
-    assert beat_phase([0.25, 0.75, 1.25, 2.75], 120) == pytest.approx((0.25, 1.0))
-    phase, r = beat_phase([0.49, 0.01, 1.0], 120.0)  # around the wrap: the circular mean is near 0
-    assert min(phase, 0.5 - phase) < 0.01 and r > 0.99
-    assert beat_phase([0.0, 0.25], 120)[1] == pytest.approx(0.0, abs=1e-12)  # opposite phases cancel
-    assert beat_phase([], 100) == (0.0, 0.0)
+def test_envelope_phase_known_answers() -> None:
+    fps, bpm = 60.0, 100.0
+    period = 0.6
+    t = (np.arange(600) + 0.5) / fps
+    env = 1.0 - np.cos(2 * np.pi * (t - 0.2) / period)  # zero speed at 0.2 + k·0.6 s
+    phase, contrast = envelope_phase(env, fps, bpm)
+    assert abs(phase - 0.2) < 0.25 / (4 * fps) and contrast > 0.99
+    shifted, _ = envelope_phase(1.0 - np.cos(2 * np.pi * (t - 0.59) / period), fps, bpm)  # near the wrap
+    assert abs(shifted - 0.59) < 1 / (4 * fps) + 1e-9
+    assert envelope_phase(np.ones(300), fps, bpm)[1] == pytest.approx(0.0)  # no beat structure
     with pytest.raises(ConfigError, match="bpm must be a positive number"):
-        beat_phase([1.0], 0)
-    with pytest.raises(ConfigError, match="beat_times must be finite"):
-        beat_phase([math.nan], 90)
+        envelope_phase(env, fps, 0)
+    with pytest.raises(ConfigError, match="fps must be a positive number"):
+        envelope_phase(env, -1.0, bpm)
+    with pytest.raises(ConfigError, match="envelope must be a finite"):
+        envelope_phase(np.array([1.0, np.nan, 2.0]), fps, bpm)
+
+
+def test_the_phase_of_synthetic_dances_is_their_songs(tmp_path: Path) -> None:
+    """choreocam's synthetic AIST++ dances start with their songs, beats at k·T: the phase found is 0 (mod T)."""
+    from choreocam.pipelines.synth_smpl import synth_aistpp
+
+    ds = synth_aistpp(tmp_path / "ds", preset="tiny", seed=1, sr=8000)
+    errors = []
+    for p in aistpp_sequence_phases(ds.root):
+        period = 60.0 / p.bpm
+        errors.append(abs((p.phase_s + period / 2) % period - period / 2))
+    assert np.median(errors) < 0.03 and np.mean(np.array(errors) < 0.05) > 0.7, errors
 
 
 def test_sequence_phases_find_the_motions_beats(root: Path) -> None:
@@ -79,7 +96,7 @@ def test_sequence_phases_find_the_motions_beats(root: Path) -> None:
         period = 60.0 / p.bpm
         err = (p.phase_s - expected + period / 2) % period - period / 2
         assert abs(err) < 1.5 / 60, (name, p.phase_s, expected)  # within the detector's frame rounding
-        assert p.resultant > 0.95 and p.music_id == name.split("_")[4] and p.seconds == pytest.approx(SECONDS)
+        assert p.contrast > 0.3 and p.music_id == name.split("_")[4] and p.seconds == pytest.approx(SECONDS)
 
 
 def test_standin_songs_are_on_the_motions_beats(root: Path, standin: Path) -> None:
@@ -93,10 +110,11 @@ def test_standin_songs_are_on_the_motions_beats(root: Path, standin: Path) -> No
         y, sr = load_audio(wav, sr=None)
         bpm = aistpp_music_bpm(name.split("_")[4])
         found = np.asarray(beats(y, sr=sr, fps=60.0, start_bpm=bpm).beat_frames) / 60.0
-        got, r = beat_phase(found, bpm)
         period = 60.0 / bpm
+        z = np.exp(2j * np.pi * found / period).mean()
+        got = (np.angle(z) % (2 * np.pi)) / (2 * np.pi) * period
         assert abs((got - phase + period / 2) % period - period / 2) < 0.05, (name, got, phase)
-        assert r > 0.9
+        assert abs(z) > 0.9
     marker = read_standin_marker(standin)
     assert marker["format"] == STANDIN_FORMAT and marker["seed"] == 3 and "not the AIST Dance DB" in marker["note"]
     assert sorted(s["name"] for s in marker["sequences"]) == sorted(SEQUENCES)
@@ -108,7 +126,9 @@ def test_sequences_of_one_song_hear_the_same_song(root: Path, standin: Path) -> 
     b, _ = load_audio(standin / "gBR_sBM_cAll_d05_mBR0_ch02.wav", sr=None)
     # a starts (T − φ_a) s into the song, b (T − φ_b) s: b is φ_b − φ_a (≈ 0.25 s) behind, b[k + lag] == a[k]
     phase = {s["name"]: s["phase_s"] for s in read_standin_marker(standin)["sequences"]}
-    lag = int(round((phase["gBR_sBM_cAll_d05_mBR0_ch02"] - phase["gBR_sBM_cAll_d04_mBR0_ch01"]) * 16000))
+    period = 60.0 / 80.0
+    start = {n: int(round(((period - p) % period) * 16000)) for n, p in phase.items()}
+    lag = start["gBR_sBM_cAll_d04_mBR0_ch01"] - start["gBR_sBM_cAll_d05_mBR0_ch02"]
     n = 16000 * 4
     assert np.corrcoef(a[:n], b[lag:lag + n])[0, 1] > 0.99
 

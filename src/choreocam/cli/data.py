@@ -59,11 +59,11 @@ def standin_music(root: Path, output: Path, *, seed: int, force: bool, progress=
     from choreocam.pipelines.aistpp_standin import make_aistpp_standin_music
 
     phases = make_aistpp_standin_music(root, output, seed=seed, force=force, progress=progress)
-    r = np.array([p.resultant for p in phases])
+    c = np.array([p.contrast for p in phases])
     songs = len({p.music_id for p in phases})
     return (f"wrote {len(phases)} stand-in songs (procedural, {songs} music ids at their AIST++ tempi) in {output}, "
-            f"each phase-aligned to its sequence's motion beats (resultant length R: median {np.median(r):.2f}, "
-            f"{(r < 0.2).mean():.0%} of the sequences below 0.2); not the AIST Dance DB: label what you train or "
+            f"each phase-aligned to its sequence's motion beats (beat contrast: median {np.median(c):.2f}, "
+            f"{(c < 0.1).mean():.0%} of the sequences below 0.1); not the AIST Dance DB: label what you train or "
             f"score with them as stand-in")
 
 
