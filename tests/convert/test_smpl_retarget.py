@@ -301,3 +301,26 @@ def test_sample_models_play_the_retarget(parts) -> None:
     planted = retarget_report(frames, fps=60.0, model=model, legs="planted")
     assert np.nanmax(planted.ankle_error) < 1e-3
     assert planted.min_cosine()["上半身"] > 0.9999
+
+
+@pytest.mark.data
+def test_real_floor_work_and_spins_retarget_with_planted_feet() -> None:
+    """$CHOREOCAM_AISTPP: advanced AIST++ dances (break floor work, house footwork) on the mannequin with planted
+    legs: ankles on the SMPL ankles, legs close to the SMPL legs (IK flips knees by up to ~118° on these)."""
+    import os
+    from pathlib import Path
+
+    from choreocam.data.aistpp import read_aistpp_motion
+
+    folder = os.environ.get("CHOREOCAM_AISTPP")
+    if not folder:
+        pytest.skip("set CHOREOCAM_AISTPP to the AIST++ annotation folder")
+    for name in ("gBR_sFM_cAll_d04_mBR0_ch01", "gHO_sFM_cAll_d19_mHO0_ch01"):
+        m = read_aistpp_motion(Path(folder) / "motions" / f"{name}.pkl")
+        frames = (m.poses[:1800], m.translation[:1800])
+        rep = retarget_report(frames, fps=60.0, legs="planted")
+        assert np.nanpercentile(rep.ankle_error / rep.scale * 100, 95) < 0.2, name  # cm
+        angle = rep.max_angle_deg()
+        assert max(angle[b] for b in ("左足", "右足", "左ひざ", "右ひざ")) < 30.0, (name, angle)
+        fk = retarget_report(frames, fps=60.0, legs="fk")
+        assert np.nanpercentile(fk.ankle_error / fk.scale * 100, 95) > 1.0  # what planting fixes

@@ -174,3 +174,34 @@ def test_the_command_line(root: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     assert "--force" in capsys.readouterr().err
     assert main(["data", "standin-music", str(tmp_path / "none"), "-o", str(tmp_path / "m2"), "--quiet"]) == 2
     assert "no motions/ folder" in capsys.readouterr().err
+
+
+@pytest.mark.data
+def test_real_dances_hit_their_standin_songs_beats(tmp_path: Path) -> None:
+    """$CHOREOCAM_AISTPP: the 20 crossmodal test dances get stand-in songs whose tracked beats the real dances hit
+    (BAS) far better than another dance's song's (measured: 0.435 against 0.216)."""
+    import os
+
+    from choreocam.data.aistpp import aistpp_sequences, read_aistpp_motion
+    from choreocam.evaluation.beat_align import beat_align_score
+    from choreocam.geometry.smpl import smpl_forward_kinematics
+
+    folder = os.environ.get("CHOREOCAM_AISTPP")
+    if not folder:
+        pytest.skip("set CHOREOCAM_AISTPP to the AIST++ annotation folder")
+    names = aistpp_sequences(folder, "test")
+    sub = tmp_path / "aistpp"
+    (sub / "motions").mkdir(parents=True)
+    for n in names:
+        (sub / "motions" / f"{n}.pkl").symlink_to(Path(folder, "motions", f"{n}.pkl").resolve())
+    write_aistpp_splits(sub, train=names, test=names)
+    make_aistpp_standin_music(sub, sub / "music", sr=16000)
+    joints, found = {}, {}
+    for n in names:
+        m = read_aistpp_motion(sub / "motions" / f"{n}.pkl")
+        joints[n] = np.asarray(smpl_forward_kinematics(m.poses, m.translation, add_pelvis_rest=True))
+        y, sr = load_audio(sub / "music" / f"{n}.wav", sr=None)
+        found[n] = np.asarray(beats(y, sr=sr, fps=60.0, start_bpm=aistpp_music_bpm(n.split("_")[4])).beat_frames)
+    own = np.mean([beat_align_score(joints[n], found[n]) for n in names])
+    other = np.mean([beat_align_score(joints[n], found[names[(k + 10) % 20]]) for k, n in enumerate(names)])
+    assert own > other + 0.1, (own, other)
