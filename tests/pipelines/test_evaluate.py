@@ -274,6 +274,38 @@ def test_bas_with_music(aist: Path, tmp_path: Path) -> None:
         evaluate_dance_dirs(pred, aist, music_dir=music, beat_source="tracker", plots=False)
 
 
+def test_bas_takes_a_sequences_own_wav_first(aist: Path, tmp_path: Path) -> None:
+    """EDGE's per-sequence wavs (and the stand-in songs): ``<sequence>.wav`` is used before ``<music_id>.wav``."""
+    import soundfile
+
+    sr = 22050
+
+    def clicks(first: float) -> np.ndarray:
+        y = np.zeros(int(sr * 7.0), np.float32)
+        for t0 in np.arange(first, 7.0, 0.5):
+            y[int(t0 * sr): int(t0 * sr) + 200] = 0.8
+        return y
+
+    music = tmp_path / "music"
+    music.mkdir()
+    for mid in ("mBR0", "mPO1"):
+        soundfile.write(music / f"{mid}.wav", clicks(0.25), sr)
+    pred = tmp_path / "p"
+    pred.mkdir()
+    for name in _TEST:
+        np.savez(pred / f"{name}.npz", joints=_gt_joints(aist, name))
+    by_song = evaluate_dance_dirs(pred, aist, music_dir=music, beat_source="tracker", extras=False, plots=False)
+    for name in _TEST:  # each sequence's own song: the clicks a quarter beat later
+        soundfile.write(music / f"{name}.wav", clicks(0.375), sr)
+    own = evaluate_dance_dirs(pred, aist, music_dir=music, beat_source="tracker", extras=False, plots=False)
+    assert own.rows["p"]["BAS"] != pytest.approx(by_song.rows["p"]["BAS"])
+    assert own.rows["p"]["BAS"] == pytest.approx(own.rows[GT_LABEL]["BAS"])
+    (music / "mBR0.wav").unlink()  # the per-sequence files alone are enough
+    (music / "mPO1.wav").unlink()
+    again = evaluate_dance_dirs(pred, aist, music_dir=music, beat_source="tracker", extras=False, plots=False)
+    assert again.rows["p"]["BAS"] == pytest.approx(own.rows["p"]["BAS"])
+
+
 def test_bailando_gt_row_without_a_val_file_derives_it_and_says_so(aist: Path, tmp_path: Path) -> None:
     import shutil
 
