@@ -205,3 +205,17 @@ def test_real_dances_hit_their_standin_songs_beats(tmp_path: Path) -> None:
     own = np.mean([beat_align_score(joints[n], found[n]) for n in names])
     other = np.mean([beat_align_score(joints[n], found[names[(k + 10) % 20]]) for k, n in enumerate(names)])
     assert own > other + 0.1, (own, other)
+
+
+def test_a_run_trained_on_standin_music_says_so(root: Path, standin: Path, tmp_path: Path) -> None:
+    from choreocam.training.dance_run import describe_dance, load_dance_model, train_dance
+
+    with pytest.warns(UserWarning, match="stand-in songs"):
+        train_dance("dance", root, tmp_path / "run", layout="aistpp", preset="tiny", max_steps=1, batch_size=2)
+    loaded = load_dance_model(tmp_path / "run")
+    assert loaded.music == "stand-in"
+
+    class _Dance:
+        n_frames, fps, genre, starts, window, overlap_error = 240, 60.0, None, [0], 240, 0.0
+
+    assert "trained on STAND-IN music" in describe_dance(_Dance(), loaded, 4, 0)

@@ -119,6 +119,8 @@ class LoadedDanceModel:
         fps: the frame rate it was trained at; ``window``: its window length in frames.
         music_features: the music feature kind it was trained on.
         path: the checkpoint's run folder; ``step``: its training step.
+        music: what it was trained with: ``"dataset"`` (the dataset's songs), ``"stand-in"`` (procedural stand-in
+            songs, ``choreocam data standin-music``) or ``"none"``.
     """
 
     model: Any
@@ -129,6 +131,7 @@ class LoadedDanceModel:
     music_features: str
     path: Path
     step: int
+    music: str = "dataset"
 
 
 def _is_run(path: Path) -> bool:
@@ -184,7 +187,7 @@ def load_dance_model(path: PathLike, *, ema: bool = True) -> LoadedDanceModel:
     info = {**default, **info}
     return LoadedDanceModel(model=model, normalizer=norm, kind=kind, fps=float(info["fps"]),
                             window=int(info["window"]), music_features=str(info["music_features"]), path=found,
-                            step=int(meta.get("step", 0)))
+                            step=int(meta.get("step", 0)), music=str(info.get("music", "dataset")))
 
 
 
@@ -256,6 +259,12 @@ def _datasets(data: Path, layout: str, *, edge: bool, music_features: str, need_
             if not has_music:
                 warnings.warn(f"{data}: no music folder (music/ or wavs/): the VAE trains on the motion alone, its "
                               "windows not cut at the songs' ends", stacklevel=3)
+        if need_music:
+            from choreocam.data.aistpp import read_standin_marker
+
+            if read_standin_marker(aistpp_music_dir(data)) is not None:
+                warnings.warn(f"{aistpp_music_dir(data)}: stand-in songs (standin.json), not the AIST Dance DB: the "
+                              "run is recorded as trained on stand-in music; label its results so", stacklevel=3)
         train = AistppWindowDataset(data, split="train", protocol=protocol, **kw)
         try:
             val = AistppWindowDataset(data, split="val", protocol=protocol, **kw)
@@ -289,6 +298,18 @@ def _datasets(data: Path, layout: str, *, edge: bool, music_features: str, need_
     if val is not None and len(val) == 0:
         val = None
     return _Data(train=train, val=val, layout=layout, fps=fps, window=window, genre_map=genre_map)
+
+
+def _music_source(data: Path, layout: str, stages: list[str]) -> str:
+    """What the run's music was: ``"none"`` (a VAE), ``"stand-in"`` (``data standin-music``) or ``"dataset"``."""
+    if stages == ["vae"]:
+        return "none"
+    if layout == "aistpp":
+        from choreocam.data.aistpp import aistpp_music_dir, read_standin_marker
+
+        if read_standin_marker(aistpp_music_dir(data)) is not None:
+            return "stand-in"
+    return "dataset"
 
 
 def _music_stats(windows: Any, most: int = 2048) -> Any:
@@ -462,7 +483,7 @@ def train_dance(stage: str, data: Path | None, out: Path, *, layout: str, preset
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     d = _datasets(data, lay, edge=edge, music_features=music_features, need_music=stages != ["vae"])
     info = {"fps": d.fps, "window": d.window, "music_features": music_features, "layout": d.layout,
-            "dataset": str(data), "preset": preset}
+            "dataset": str(data), "preset": preset, "music": _music_source(data, lay, stages)}
     minutes = None if max_minutes is None else max_minutes / len(stages)
     cfg = _train_config(edge=edge, devices=devices, precision=precision, max_steps=max_steps, max_minutes=minutes,
                         batch_size=batch_size, seed=seed, lr=lr)
@@ -555,7 +576,9 @@ def generate_song_dance(music: Path, checkpoint: Path, *, genre: str, genre_chec
 
 def describe_dance(dance: Any, loaded: Any, steps: int, seed: int) -> str:
     family = "EDGE" if loaded.kind == DANCE_EDGE_KIND else "EnchantDance"
-    return (f"{dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps ({family} from {loaded.path}, step "
+    standin = " trained on STAND-IN music," if loaded.music == "stand-in" else ""
+    return (f"{dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps ({family} from {loaded.path},{standin} "
+            f"step "
             f"{loaded.step}; genre {dance.genre or 'unconditional'}; {len(dance.starts)} windows of {dance.window} "
             f"frames, {steps} DDIM steps, seed {seed}; window disagreement before the cross-fade "
             f"{100 * dance.overlap_error:.1f} cm)")
