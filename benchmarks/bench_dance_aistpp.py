@@ -48,12 +48,11 @@ from choreocam.audio.beats import beats as track_beats  # noqa: E402
 from choreocam.audio.features import music_features  # noqa: E402
 from choreocam.audio.io import load_audio  # noqa: E402
 from choreocam.data.aistpp import (  # noqa: E402
-    aistpp_ignore_file,
     aistpp_music_dir,
     aistpp_music_path,
     aistpp_sequences,
+    aistpp_used_sequences,
     read_aistpp_motion,
-    read_name_list,
     read_standin_marker,
 )
 from choreocam.evaluation.beat_align import beat_align_score  # noqa: E402
@@ -205,9 +204,6 @@ def main() -> None:
     songs = sample_songs(args.samples) if args.samples.is_dir() else []
     if not songs:
         return
-    ignore = aistpp_ignore_file(root)
-    ignored = set(read_name_list(ignore)) if ignore else set()
-
     def ref_loader(name: str):  # noqa: ANN202
         def load() -> DanceSequence:
             m = read_aistpp_motion(root / "motions" / f"{name}.pkl")
@@ -215,7 +211,7 @@ def main() -> None:
                                  fps=60.0, name=name)
         return load
 
-    reference = [ref_loader(p.stem) for p in sorted((root / "motions").glob("*.pkl")) if p.stem not in ignored]
+    reference = [ref_loader(n) for n in aistpp_used_sequences(root)]
     print(f"\nReal songs ({len(songs)}, first {args.sample_seconds:g} s each): BAS against the song's tracked beats "
           "and against the next song's; FID/Div against every AIST++ sequence (Bailando protocol)\n")
     print("| model | song | BAS | BAS other song |")

@@ -37,7 +37,7 @@ from choreocam.audio.aistpp import AISTPP_GENRES, parse_aistpp_name  # noqa: E40
 from choreocam.convert.mannequin import build_mannequin  # noqa: E402
 from choreocam.convert.mmd_playback import bake_motion  # noqa: E402
 from choreocam.convert.smpl_retarget import retarget_report, smpl_to_vmd  # noqa: E402
-from choreocam.data.aistpp import aistpp_ignore_file, read_aistpp_motion, read_name_list  # noqa: E402
+from choreocam.data.aistpp import aistpp_used_sequences, read_aistpp_motion  # noqa: E402
 from choreocam.formats.model import read_model  # noqa: E402
 from choreocam.geometry.smpl import smpl_forward_kinematics  # noqa: E402
 
@@ -48,9 +48,7 @@ PENETRATION_CM = 1.0
 
 def pick_sequences(root: Path, n: int) -> list[str]:
     """``n`` sequences spread over the genres, basic and advanced dances alternating (deterministic)."""
-    ignore_file = aistpp_ignore_file(root)
-    ignored = set(read_name_list(ignore_file)) if ignore_file else set()
-    names = sorted(p.stem for p in (root / "motions").glob("*.pkl") if p.stem not in ignored)
+    names = aistpp_used_sequences(root)
     by_kind: dict[tuple[str, str], list[str]] = {}
     for name in names:
         info = parse_aistpp_name(name)

@@ -33,11 +33,10 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from choreocam.data.aistpp import (  # noqa: E402
     AistppWindowDataset,
-    aistpp_ignore_file,
     aistpp_sequences,
+    aistpp_used_sequences,
     collate_dance_windows,
     read_aistpp_motion,
-    read_name_list,
 )
 from choreocam.data.representations import decode_enchantdance219  # noqa: E402
 from choreocam.evaluation.suite import GT_LABEL, DanceSequence, evaluate_dance  # noqa: E402
@@ -78,9 +77,7 @@ def main() -> None:
         batch = collate_dance_windows([test[i] for i in range(len(test))])
     x = batch.motion
     j_gt = joints(x)
-    ignore_file = aistpp_ignore_file(root)
-    ignored = set(read_name_list(ignore_file)) if ignore_file else set()
-    used = sorted(p.stem for p in (root / "motions").glob("*.pkl") if p.stem not in ignored)
+    used = aistpp_used_sequences(root)
 
     def loader(name: str):  # noqa: ANN202
         def load() -> DanceSequence:

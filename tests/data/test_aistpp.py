@@ -15,6 +15,7 @@ from choreocam.data.aistpp import (
     AistppWindowDataset,
     aistpp_music_path,
     aistpp_sequences,
+    aistpp_used_sequences,
     aistpp_window_count,
     check_aistpp,
     collate_dance_windows,
@@ -136,6 +137,8 @@ def test_splits_and_ignore_list(dataset_root):
     assert aistpp_sequences(root, "train", apply_ignore=False) == [*names, IGNORED]
     assert aistpp_sequences(root, "test") == names[:1]
     assert read_name_list(root / "ignore_list.txt") == [IGNORED]
+    assert aistpp_used_sequences(root) == sorted(names)  # every motion but the ignored one
+    assert aistpp_used_sequences(root / "nowhere") == []
     assert aistpp_music_path(names[2], root / "music") == root / "music" / "mHO5.wav"
     with pytest.raises(ConfigError, match="split must be one of train, val, test"):
         aistpp_sequences(root, "validation")

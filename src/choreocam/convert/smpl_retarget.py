@@ -66,7 +66,6 @@ from choreocam.formats.mmd_model import MmdModel
 from choreocam.formats.vmd import BONE_KEY_DTYPE, IK_BONE_DTYPE, LINEAR_CURVE, VmdIkKey, VmdMotion, encode_bone_curves
 from choreocam.geometry.coordinates import rh_to_mmd_position, rh_to_mmd_quaternion
 from choreocam.geometry.rotations import (
-    axis_angle_to_matrix,
     matrix_to_quaternion,
     quaternion_slerp,
     quaternion_to_matrix,
@@ -158,15 +157,26 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _align(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The smallest rotation (3, 3) taking direction ``u`` to direction ``v``."""
+    return _align_batch(np.asarray(u, np.float64)[None], np.asarray(v, np.float64)[None])[0]
+
+
+def _align_batch(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotations (F, 3, 3) taking directions ``u`` (F, 3) to ``v`` (F, 3) (Rodrigues)."""
     u, v = _unit(u), _unit(v)
     axis = np.cross(u, v)
-    s, c = float(np.linalg.norm(axis)), float(u @ v)
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        perp = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return np.asarray(axis_angle_to_matrix(_unit(perp) * math.pi))
-    return np.asarray(axis_angle_to_matrix(axis / s * math.atan2(s, c)))
+    s = np.linalg.norm(axis, axis=-1)
+    c = np.sum(u * v, axis=-1)
+    anti = (s < 1e-9) & (c < 0)
+    # antiparallel: half a turn about a unit axis perpendicular to u (R = I + 2[a]ₓ²)
+    perp = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    axis = np.where(anti[:, None], _unit(perp), axis)
+    k = np.zeros(u.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    # R = I + [a]ₓ + [a]ₓ² (1 − c)/s², with a = u × v (|a| = s = sin θ)
+    factor = np.where(anti, 2.0, np.where(s < 1e-12, 0.0, (1.0 - c) / np.where(s < 1e-12, 1.0, s) ** 2))
+    linear = np.where(anti, 0.0, 1.0)
+    return np.eye(3) + k * linear[:, None, None] + (k @ k) * factor[:, None, None]
 
 
 def _smpl_fk(rot: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -406,25 +416,6 @@ def _retarget(plan: _Plan, frames: Any, fps: float, up: str | None) -> _Retarget
                                 SMPL_REST_OFFSETS[10 + k]) if s + "つま先" in plan.index else np.eye(3)
             ik_r[bone] = g[:, 7 + k] @ foot_align
     return _Retarget(rot, trans, g, p, world, local, center, groove, ik_t, ik_r)
-
-
-def _align_batch(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The smallest rotations (F, 3, 3) taking directions ``u`` (F, 3) to ``v`` (F, 3) (Rodrigues)."""
-    u, v = _unit(u), _unit(v)
-    axis = np.cross(u, v)
-    s = np.linalg.norm(axis, axis=-1)
-    c = np.sum(u * v, axis=-1)
-    anti = (s < 1e-9) & (c < 0)
-    # antiparallel: half a turn about a unit axis perpendicular to u (R = I + 2[a]ₓ²)
-    perp = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-    axis = np.where(anti[:, None], _unit(perp), axis)
-    k = np.zeros(u.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    # R = I + [a]ₓ + [a]ₓ² (1 − c)/s², with a = u × v (|a| = s = sin θ)
-    factor = np.where(anti, 2.0, np.where(s < 1e-12, 0.0, (1.0 - c) / np.where(s < 1e-12, 1.0, s) ** 2))
-    linear = np.where(anti, 0.0, 1.0)
-    return np.eye(3) + k * linear[:, None, None] + (k @ k) * factor[:, None, None]
 
 
 def _bone_origin(plan: _Plan, world: dict[str, np.ndarray], translations: dict[str, np.ndarray],

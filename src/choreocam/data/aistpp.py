@@ -78,6 +78,7 @@ __all__ = [
     "aistpp_music_dir",
     "aistpp_music_path",
     "aistpp_sequences",
+    "aistpp_used_sequences",
     "aistpp_window_count",
     "check_aistpp",
     "collate_dance_windows",
@@ -295,6 +296,14 @@ def read_standin_marker(music_dir: PathLike) -> dict[str, Any] | None:
     if not isinstance(data, dict) or data.get("format") != STANDIN_FORMAT:
         raise FormatError(f"{path}: not a stand-in music marker: expected \"format\": \"{STANDIN_FORMAT}\"")
     return data
+
+
+def aistpp_used_sequences(root: PathLike) -> list[str]:
+    """The names of every ``motions/*.pkl`` of ``root`` not on its ignore list, sorted (the Bailando protocol's
+    reference set; 1,363 on the real annotations). Empty when there is no ``motions/`` folder."""
+    ignore_file = aistpp_ignore_file(root)
+    ignored = set(read_name_list(ignore_file)) if ignore_file is not None else set()
+    return sorted(p.stem for p in (Path(root) / _MOTIONS).glob("*.pkl") if p.stem not in ignored)
 
 
 def aistpp_sequences(root: PathLike, split: str, *, apply_ignore: bool = True) -> list[str]:

@@ -46,9 +46,8 @@ from choreocam.data.aistpp import (
     AISTPP_FPS,
     STANDIN_FORMAT,
     STANDIN_MARKER,
-    aistpp_ignore_file,
+    aistpp_used_sequences,
     read_aistpp_motion,
-    read_name_list,
 )
 from choreocam.evaluation.beat_align import motion_speed_envelope
 from choreocam.geometry.smpl import smpl_forward_kinematics
@@ -129,9 +128,7 @@ def _used_names(root: Path) -> list[str]:
     motions = root / "motions"
     if not motions.is_dir():
         raise UsageError(f"{root}: no motions/ folder (an AIST++ folder holds motions/<sequence>.pkl)")
-    ignore = aistpp_ignore_file(root)
-    ignored = set(read_name_list(ignore)) if ignore else set()
-    names = [p.stem for p in sorted(motions.glob("*.pkl")) if p.stem not in ignored]
+    names = aistpp_used_sequences(root)
     if not names:
         raise UsageError(f"{motions}: no sequence (expected motions/<sequence>.pkl)")
     return names
