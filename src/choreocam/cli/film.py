@@ -12,7 +12,7 @@ from pathlib import Path
 from choreocam.core.errors import UsageError
 from choreocam.core.limits import check_frame_offset
 
-__all__ = ["camera_generate", "demo", "director_config", "film", "stage_progress"]
+__all__ = ["camera_generate", "demo", "director_config", "film", "song_genre_probs", "stage_progress"]
 
 DIRECTORS = ("classic", "model")
 _STAGE_TEXT = {"song": "generating the song", "model": "loading the model", "music": "analysing the music",
@@ -65,6 +65,13 @@ def _summary(result) -> str:  # noqa: ANN001 - FilmResult
              f"{100 * (missing or 0):.1f} % of frames; stage seconds: "
              + ", ".join(f"{k} {v:.1f}" for k, v in result.report["timings_seconds"].items())]
     width = max(len(n) for n in result.files)
+    dance = result.report.get("dance", {})
+    if "summary" in dance:
+        lines.insert(0, "generated " + dance["summary"])
+    elif dance.get("dance") == "library":
+        lines.insert(0, f"danced by the library dancer: {dance['clips']} clips from {dance['source_dances']} real "
+                        f"dances (genre {dance['genre']}; motion from {dance.get('library_source')}, licence in "
+                        f"report.json)")
     lines += [f"wrote {name:<{width}}  {path}" for name, path in result.files.items()]
     return "\n".join(lines)
 
@@ -106,25 +113,65 @@ def director_config(*, seed: int, shots_per_minute: float | None = None, intensi
 
 
 def _options(*, music_offset: float, seed: int, size: str, render: bool, force: bool,  # noqa: ANN202
-             director=None):  # noqa: ANN001
+             director=None, dancer: str = "library", library: Path | None = None,  # noqa: ANN001
+             genre: str = "auto", genre_probs=None, dance_intensity: float = 0.5):  # noqa: ANN001
     from choreocam.pipelines.film import FilmOptions
+    from choreocam.pipelines.library_dance import DANCERS
     from choreocam.render.preview import parse_size
 
     check_frame_offset(music_offset, name="--music-offset")
+    if dancer not in DANCERS:
+        raise UsageError(f"--dancer must be one of {', '.join(DANCERS)}, got {dancer!r}")
+    if not 0.0 <= dance_intensity <= 1.0:
+        raise UsageError(f"--dance-intensity must be in 0..1, got {dance_intensity:g}")
     width, height = parse_size(size)
+    if dancer == "library":
+        from choreocam.synth.motion_library import load_bundled_library
+
+        load_bundled_library(library)  # a bad library is reported before the song is analysed
     return FilmOptions(music_offset=int(music_offset), seed=seed, render=render, width=width, height=height,
-                       force=force, director=director)
+                       force=force, director=director, dancer=dancer, library=library, dance_genre=genre,
+                       genre_probs=genre_probs, dance_intensity=dance_intensity)
+
+
+def song_genre_probs(song: Path, genre: str, genre_checkpoint: Path | None) -> dict[str, float] | None:
+    """The genre network's probabilities for ``--genre auto --genre-checkpoint RUN`` (else None)."""
+    if genre != "auto" or genre_checkpoint is None:
+        return None
+    from choreocam.audio.io import load_audio
+    from choreocam.core.paths import require_file
+    from choreocam.training.checkpoint import load_genre_classifier, predict_genre
+
+    net = load_genre_classifier(Path(genre_checkpoint))
+    y, sr = load_audio(require_file(song, what="song"), sr=None)
+    return predict_genre(net, y, sr)
 
 
 def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, music_offset: float, camera: str,
          seed: int, size: str, render: bool, force: bool, show_progress: bool = True,
          shots_per_minute: float | None = None, intensity: float | None = None, shot_mix: str | None = None,
-         camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0) -> str:
+         camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0,
+         dancer: str = "library", library: Path | None = None, genre: str = "auto",
+         genre_checkpoint: Path | None = None, dance_intensity: float = 0.5, dance_model: Path | None = None,
+         dance_steps: int = 50, legs: str = "planted") -> str:
     from choreocam.pipelines.film import film as run
+
+    dance_fn = None
+    if dance_model is not None:
+        if dance is not None:
+            raise UsageError("give --dance or --dance-model, not both")
+        from choreocam.training.dance_run import song_dance_maker
+
+        dance_fn = song_dance_maker(dance_model, genre=genre, genre_checkpoint=genre_checkpoint, steps=dance_steps,
+                                    legs=legs, seed=seed)  # the run is checked before any other work
 
     _director(camera)
     style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
-    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force, director=style)
+    probs = song_genre_probs(song, genre, genre_checkpoint) if dance is None and dance_fn is None \
+        and dancer == "library" else None
+    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force, director=style,
+                       dancer=dancer, library=library, genre=genre, genre_probs=probs,
+                       dance_intensity=dance_intensity)
     camera_fn = None
     if camera == "model":
         if camera_checkpoint is None:
@@ -135,15 +182,16 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
             return learned(analysis, joints)[0]
     with stage_progress(enabled=show_progress) as update:
         result = run(song, out_dir, dance=dance, model=model, options=options, progress=update, camera_fn=camera_fn,
-                     camera_name="classic" if camera_fn is None else f"model ({camera_checkpoint})")
+                     camera_name="classic" if camera_fn is None else f"model ({camera_checkpoint})", dance_fn=dance_fn)
     return _summary(result)
 
 
 def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: int, size: str, render: bool,
-         force: bool, show_progress: bool = True) -> str:
+         force: bool, show_progress: bool = True, dancer: str = "library", library: Path | None = None) -> str:
     from choreocam.pipelines.film import demo as run
 
-    options = _options(music_offset=0, seed=seed, size=size, render=render, force=force)
+    options = _options(music_offset=0, seed=seed, size=size, render=render, force=force, dancer=dancer,
+                       library=library, genre="any")
     with stage_progress(enabled=show_progress) as update:
         result = run(out_dir, seconds=seconds, style=style, bpm=bpm, options=options, progress=update)
     song = result.report["generated_song"]

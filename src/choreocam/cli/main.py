@@ -48,8 +48,12 @@ eval_app = typer.Typer(help="The papers' metrics on folders of results: tables (
 app.add_typer(eval_app, name="eval")
 train_app = typer.Typer(help="Train the learned models (PyTorch Lightning; one device or many).", no_args_is_help=True)
 app.add_typer(train_app, name="train")
-dance_app = typer.Typer(help="Learned dances (EnchantDance, EDGE): generate them for a song.", no_args_is_help=True)
+dance_app = typer.Typer(help="Dances for a song: the library dancer (real motion), learned models; motion libraries.",
+                        no_args_is_help=True)
 app.add_typer(dance_app, name="dance")
+library_app = typer.Typer(help="Motion libraries of the library dancer: build one from real motion, inspect one.",
+                          no_args_is_help=True)
+dance_app.add_typer(library_app, name="library")
 
 #: Every command that writes files refuses to replace an existing one unless given --force.
 Force = Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")]
@@ -305,28 +309,27 @@ def film_cmd(
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
     dance_model: Annotated[Path | None, typer.Option("--dance-model", help="Generate the dance with a "
                                                      "`train dance` run (EnchantDance or EDGE).")] = None,
-    genre: Annotated[str, typer.Option("--genre", help="With --dance-model: auto, none or a genre.")] = "auto",
+    dancer: Annotated[str, typer.Option("--dancer", help="Without --dance/--dance-model: library (real AIST++ "
+                                        "motion cut to the song) or procedural.")] = "library",
+    library: Annotated[Path | None, typer.Option("--library", help="The library dancer's motion library (default: "
+                                                 "the shipped AIST++ one; `dance library build`).")] = None,
+    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any or an AIST++ code (PO, BR, HO, "
+                                       "…); --dance-model: auto, none or a model genre.")] = "auto",
     genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run (for "
                                                           "--genre auto).")] = None,
+    dance_intensity: Annotated[float, typer.Option("--dance-intensity", help="Library dancer: 0 (calm) .. 1 "
+                                                   "(energetic); 0.5 follows the song.")] = 0.5,
 ) -> None:
     """Film a dance to a song: camera.vmd, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png, report.json."""
     from choreocam.cli.film import film
 
-    if dance_model is not None:
-        if dance is not None:
-            raise typer.BadParameter("give --dance or --dance-model, not both", param_hint="--dance-model")
-        from choreocam.cli.dance import film_dance_model
-
-        typer.echo(film_dance_model(song, output, dance_model=dance_model, genre=genre,
-                                    genre_checkpoint=genre_checkpoint, model=model, music_offset=music_offset,
-                                    seed=seed, show_progress=not quiet, camera=camera, size=size, render=render,
-                                    force=force, shots_per_minute=shots_per_minute, intensity=intensity,
-                                    shot_mix=shot_mix, camera_checkpoint=camera_checkpoint, steps=steps))
-        return
+    if dance_model is not None and dance is not None:
+        raise typer.BadParameter("give --dance or --dance-model, not both", param_hint="--dance-model")
     typer.echo(film(song, output, dance=dance, model=model, music_offset=music_offset, camera=camera, seed=seed,
                     size=size, render=render, force=force, show_progress=not quiet,
                     shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
-                    camera_checkpoint=camera_checkpoint, steps=steps))
+                    camera_checkpoint=camera_checkpoint, steps=steps, dancer=dancer, library=library, genre=genre,
+                    genre_checkpoint=genre_checkpoint, dance_intensity=dance_intensity, dance_model=dance_model))
 
 
 @app.command("demo")
@@ -341,12 +344,15 @@ def demo_cmd(
     render: Annotated[bool, typer.Option("--render/--no-render", help="Write preview.mp4 and storyboard.png.")] = True,
     force: Force = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bars.")] = False,
+    dancer: Annotated[str, typer.Option("--dancer", help="library (real AIST++ motion) or procedural.")]
+    = "library",
+    library: Annotated[Path | None, typer.Option("--library", help="The library dancer's motion library.")] = None,
 ) -> None:
     """No input at all: generate a song (song.wav), a dance to it and its camera, then film it (see `film`)."""
     from choreocam.cli.film import demo
 
     typer.echo(demo(output, seconds=seconds, style=style, bpm=bpm, seed=seed, size=size, render=render, force=force,
-                    show_progress=not quiet))
+                    show_progress=not quiet, dancer=dancer, library=library))
 
 
 @camera_app.command("generate")
@@ -659,8 +665,16 @@ train_app.command("dance")(_dance_train_command(
 def dance_generate_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="dance.vmd, dance.bvh or dance.npz.")],
     music: Annotated[Path, typer.Option("--music", help="The song.")],
-    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="A `train dance` run folder.")],
-    genre: Annotated[str, typer.Option("--genre", help="auto, none, pop, ballet, latin or house.")] = "auto",
+    checkpoint: Annotated[Path | None, typer.Option("--checkpoint", help="A `train dance` run folder (default: "
+                                                    "the --dancer).")] = None,
+    dancer: Annotated[str, typer.Option("--dancer", help="Without --checkpoint: library (real AIST++ motion cut to "
+                                        "the song) or procedural.")] = "library",
+    library: Annotated[Path | None, typer.Option("--library", help="The library dancer's motion library (default: "
+                                                 "the shipped AIST++ one).")] = None,
+    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any or an AIST++ code (PO, BR, HO, "
+                                       "…); --checkpoint: auto, none, pop, ballet, latin or house.")] = "auto",
+    intensity: Annotated[float, typer.Option("--intensity", help="Library dancer: 0 (calm) .. 1 (energetic).")]
+    = 0.5,
     genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run.")]
     = None,
     seconds: Annotated[float | None, typer.Option("--seconds", help="Only the first S seconds.")] = None,
@@ -678,7 +692,37 @@ def dance_generate_cmd(
 
     typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
                               seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs,
-                              force=force))
+                              force=force, dancer=dancer, library=library, intensity=intensity))
+
+
+@library_app.command("build")
+def dance_library_build_cmd(
+    source: Annotated[Path, typer.Argument(help="An AIST++ folder (motions/, splits/) or a folder of AMASS-layout "
+                                           ".npz motions.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The library, a .safetensors file.")],
+    split: Annotated[str, typer.Option("--split", help="AIST++: train (default), val, test or all.")] = "train",
+    samples_per_beat: Annotated[int, typer.Option("--samples-per-beat", help="Beat resolution.")] = 8,
+    neighbours: Annotated[int, typer.Option("--neighbours", help="Transitions kept per bar.")] = 12,
+    genre: Annotated[str, typer.Option("--genre", help=".npz folders: the genre code of every file.")] = "user",
+    bpm: Annotated[float | None, typer.Option("--bpm", help=".npz folders: their tempo (default: estimated from "
+                                              "the motion).")] = None,
+    force: Force = False,
+) -> None:
+    """Build a motion library for the library dancer (cut at motion beats, 4-beat bars, transition graph)."""
+    from choreocam.pipelines.motion_library import build_motion_library
+
+    typer.echo(build_motion_library(source, output, split=split, samples_per_beat=samples_per_beat,
+                                    neighbours=neighbours, genre=genre, bpm=bpm, force=force).summary())
+
+
+@library_app.command("info")
+def dance_library_info_cmd(
+    library: Annotated[Path | None, typer.Argument(help="A library file (default: the shipped one).")] = None,
+) -> None:
+    """What a motion library holds: sources, genres, bars, tempi, licence."""
+    from choreocam.pipelines.motion_library import library_info
+
+    typer.echo(library_info(library))
 
 
 def _one_line(message: str) -> str:

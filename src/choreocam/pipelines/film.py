@@ -3,12 +3,13 @@
 :func:`film` is the work behind ``choreocam film`` (and ``demo``); :func:`direct_song` is the camera
 part alone (``choreocam camera generate``). Timeline: motion frame ``f`` is VMD frame ``f`` (30 fps);
 the song starts at motion frame ``music_offset`` (WAVEFILE's music starts at 160), so its beats are
-moved there before the director cuts on them. Without a dance, the procedural dance of
-:mod:`choreocam.synth.dance` is generated on the song's beats and phrases (its sections are the
-song's phrases, their energy the mean onset energy), covering the song from frame 0 to its end.
+moved there before the director cuts on them. Without a dance, a dance is generated on the song's beats
+and phrases (its sections are the song's phrases, their energy the mean onset energy), covering the song
+from frame 0 to its end: by default the library dancer (:mod:`choreocam.synth.library_dancer`, real AIST++
+motion retargeted onto the model with planted legs), or the procedural dance of :mod:`choreocam.synth.dance`.
 
 Outputs in the folder: ``camera.vmd`` (the director's camera), ``dance.vmd`` (the dance used: the
-input's bytes, or the procedural dance), ``dance.bvh`` (the dance on the model's skeleton, metres),
+input's bytes, or the generated dance), ``dance.bvh`` (the dance on the model's skeleton, metres),
 ``model.pmx`` (only when the built-in mannequin danced), ``preview.mp4`` (shot and overview side by
 side, with the song), ``storyboard.png`` and ``report.json``.
 """
@@ -63,12 +64,18 @@ class FilmOptions:
 
     Attributes:
         music_offset: motion frame at which the song starts (integer frames, may be 0).
-        seed: seed of the procedural dance and of the director.
+        seed: seed of the generated dance and of the director.
         director: the director's style knobs (:class:`choreocam.director.DirectorConfig`), ``None`` = defaults
             with ``seed``.
         render: write ``preview.mp4`` (and ``storyboard.png``).
         width, height: one preview panel (the video is twice as wide: shot and overview).
         force: overwrite existing outputs.
+        dancer: without a dance: ``"library"`` (the motion-library dancer, :mod:`choreocam.synth.library_dancer`)
+            or ``"procedural"`` (:mod:`choreocam.synth.dance`).
+        library: the library dancer's library file (default: the shipped AIST++ library).
+        dance_genre: the library dancer's ``--genre`` (:func:`~choreocam.pipelines.library_dance.library_genre`).
+        genre_probs: the genre network's probabilities for ``dance_genre="auto"`` (None: the tempo decides).
+        dance_intensity: the library dancer's intensity, 0..1.
     """
 
     music_offset: int = 0
@@ -78,9 +85,21 @@ class FilmOptions:
     width: int = 640
     height: int = 360
     force: bool = False
+    dancer: str = "library"
+    library: Path | None = None
+    dance_genre: str = "auto"
+    genre_probs: Any = None
+    dance_intensity: float = 0.5
 
     def __post_init__(self) -> None:
         check_frame_offset(self.music_offset)
+        from choreocam.pipelines.library_dance import DANCERS
+
+        if self.dancer not in DANCERS:
+            raise ConfigError(f"dancer must be one of {', '.join(DANCERS)}, got {self.dancer!r}")
+        if isinstance(self.dance_intensity, bool) or not isinstance(self.dance_intensity, int | float) \
+                or not 0.0 <= float(self.dance_intensity) <= 1.0:
+            raise ConfigError(f"dance intensity must be a number in [0, 1], got {self.dance_intensity!r}")
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
 
@@ -247,13 +266,14 @@ def film(
     extra_report: dict[str, Any] | None = None,
     camera_fn: Callable[[np.ndarray, SongAnalysis], Any] | None = None,
     camera_name: str = "classic",
+    dance_fn: Callable[[SongAnalysis, Any], tuple[Any, dict[str, Any]]] | None = None,
 ) -> FilmResult:
     """Film a dance to a song: write the camera, the dance, the preview, the storyboard and a report.
 
     Args:
         song: the music.
         out_dir: the folder to write into (created if needed).
-        dance: a motion VMD; default: the procedural dance on the song's beats.
+        dance: a motion VMD; default: a generated dance on the song's beats (``options.dancer``).
         model: the model (PMD/PMX); default: the built-in mannequin (also written as model.pmx).
         options: offset, seed, director style, preview size, ``force``.
         progress: per-stage progress callback.
@@ -261,6 +281,8 @@ def film(
         camera_fn: another camera maker (e.g. the learned camera): ``(joints (F, 60, 3), song) →``
             camera :class:`~choreocam.formats.vmd.VmdMotion`; default the classical director.
         camera_name: what ``report.json`` calls the camera maker.
+        dance_fn: another dance maker when ``dance`` is None (e.g. a learned dance model):
+            ``(song, MMD model) → (dance VMD on the song's timeline, report.json's "dance" entry)``.
 
     Raises:
         UsageError: outputs exist (without ``force``) or would overwrite an input.
@@ -274,7 +296,7 @@ def film(
     with StagedFolder(out, replaces=FILM_OUTPUTS) as staged:
         report = _film_into(staged.dir, song_path, dance=dance, model=model, options=options, progress=progress,
                             extra_report=extra_report, camera_fn=camera_fn, camera_name=camera_name,
-                            inputs=inputs)
+                            inputs=inputs, dance_fn=dance_fn)
     files = {name: out / name for name in report["files"]}
     return FilmResult(out_dir=out, files=files, report=report)
 
@@ -282,7 +304,8 @@ def film(
 def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: PathLike | None,
                options: FilmOptions, progress: Progress | None, extra_report: dict[str, Any] | None,
                camera_fn: Callable[[np.ndarray, SongAnalysis], Any] | None, camera_name: str,
-               inputs: list[Path], song_name: str | None = None) -> dict[str, Any]:
+               inputs: list[Path], song_name: str | None = None,
+               dance_fn: Callable[[SongAnalysis, Any], tuple[Any, dict[str, Any]]] | None = None) -> dict[str, Any]:
     """The work of :func:`film`, writing into the staging folder ``stage``; returns the report (its ``files``:
     the names written, ``report.json`` included)."""
     from choreocam.convert.bvh_export import baked_to_bvh
@@ -316,15 +339,8 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
         analysis = analyse_song(song_path, offset=options.music_offset)
         stages.stop()
         stages.start("dance")
-        from choreocam.synth.dance import generate_dance
-
-        beat_times = analysis.beats.beat_frames / FPS
-        generated = generate_dance(beat_times=beat_times, downbeat_times=analysis.beats.downbeat_frames / FPS,
-                                   sections=phrase_sections(analysis), duration_s=(analysis.n_frames - 1) / FPS,
-                                   seed=int(options.seed), model_name=mmd_model.name)
-        vmd = generated.motion
+        vmd, dance_source = (dance_fn or _generated_dance_fn(options))(analysis, mmd_model)
         stages.stop()
-        dance_source = {"dance": "procedural", "moves": len(generated.moves)}
 
     stages.start("playback")
     baked = bake_motion(mmd_model, vmd, fps=FPS, n_frames=analysis.n_frames)
@@ -406,6 +422,38 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
     return report
 
 
+def _generated_dance_fn(options: FilmOptions) -> Callable[[SongAnalysis, Any], tuple[Any, dict[str, Any]]]:
+    return lambda analysis, mmd_model: _generated_dance(analysis, mmd_model, options)
+
+
+def _generated_dance(analysis: SongAnalysis, mmd_model: Any, options: FilmOptions) -> tuple[Any, dict[str, Any]]:
+    """The dance VMD for a film without a dance, and its report entry."""
+    beat_times = analysis.beats.beat_frames / FPS
+    downbeats = analysis.beats.downbeat_frames / FPS
+    if options.dancer == "procedural":
+        from choreocam.synth.dance import generate_dance
+
+        generated = generate_dance(beat_times=beat_times, downbeat_times=downbeats,
+                                   sections=phrase_sections(analysis), duration_s=(analysis.n_frames - 1) / FPS,
+                                   seed=int(options.seed), model_name=mmd_model.name)
+        return generated.motion, {"dance": "procedural", "moves": len(generated.moves)}
+    from choreocam.convert.smpl_retarget import smpl_to_vmd
+    from choreocam.pipelines.library_dance import library_genre
+    from choreocam.synth.library_dancer import LibraryDancerOptions, library_dance
+    from choreocam.synth.motion_library import load_bundled_library
+
+    lib = load_bundled_library(options.library)
+    genre = library_genre(options.dance_genre, lib, genre_probs=options.genre_probs)
+    dance = library_dance(lib, beat_times=beat_times, downbeat_times=downbeats, duration_s=analysis.n_frames / FPS,
+                          sections=phrase_sections(analysis),
+                          options=LibraryDancerOptions(genre=genre, intensity=float(options.dance_intensity),
+                                                       seed=int(options.seed), fps=FPS))
+    motion = smpl_to_vmd(dance, fps=FPS, model=mmd_model, legs="planted")
+    return motion, {"dance": "library", "library": str(lib.path), "genre": dance.genre, "clips": len(dance.clips),
+                    "source_dances": len({c.sequence for c in dance.clips}),
+                    "library_source": lib.meta.get("source"), "library_license": lib.meta.get("license")}
+
+
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
@@ -428,7 +476,7 @@ def demo(
     progress: Progress | None = None,
 ) -> FilmResult:
     """Generate a song (:func:`choreocam.synth.music.generate_song`, seeded by ``options.seed``), write it as
-    ``song.wav`` and film the procedural dance to it (:func:`film`).
+    ``song.wav`` and film a generated dance to it (``options.dancer``) (:func:`film`).
 
     Raises:
         UsageError: outputs exist (without ``options.force``).

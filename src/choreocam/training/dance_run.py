@@ -2,7 +2,9 @@
 directories (training, loading) and whole-song generation from them.
 
 Plain functions that return the text the command line prints (:mod:`choreocam.cli.main` only parses and calls
-them); ``film --dance-model`` composes :func:`generate_song_dance` with ``film`` (:mod:`choreocam.cli.dance`).
+them); ``film --dance-model`` films the dance of :func:`song_dance_maker`. Without ``--checkpoint``,
+``dance generate`` dances with the library dancer (:func:`choreocam.pipelines.library_dance.song_library_dance`)
+or the procedural one (``--dancer``).
 
 **Run directories.** ``train dance-vae -o RUN`` trains the Dance VAE into ``RUN/vae``. ``train dance -o RUN``
 (presets ``paper`` / ``tiny``, EnchantDance) trains the latent diffusion stage into ``RUN/diffusion`` on the
@@ -60,6 +62,7 @@ __all__ = [
     "describe_dance",
     "generate_song_dance",
     "load_dance_model",
+    "song_dance_maker",
     "train_dance",
 ]
 
@@ -549,11 +552,11 @@ def _resolve_genre(genre: str, genre_checkpoint: Path | None, y: np.ndarray, sr:
     return best
 
 
-def generate_song_dance(music: Path, checkpoint: Path, *, genre: str, genre_checkpoint: Path | None,
+def generate_song_dance(music: Path, checkpoint: Path | LoadedDanceModel, *, genre: str, genre_checkpoint: Path | None,
                         seconds: float | None, seed: int, steps: int, guidance: float | None,
                         progress: Any = None) -> tuple[Any, Any]:
-    """A dance for the song ``music`` (its first ``seconds``) from a run: ``(GeneratedDance, LoadedDanceModel)``;
-    the options are checked before the song is decoded."""
+    """A dance for the song ``music`` (its first ``seconds``) from a run (or a loaded one):
+    ``(GeneratedDance, LoadedDanceModel)``; the options are checked before the song is decoded."""
     from choreocam.audio.features import music_features as features
     from choreocam.audio.io import load_audio
     from choreocam.core.limits import check_seconds
@@ -563,7 +566,7 @@ def generate_song_dance(music: Path, checkpoint: Path, *, genre: str, genre_chec
     if seconds is not None:
         check_seconds(seconds, name="--seconds")
     require_file(music, what="song")
-    loaded = load_dance_model(checkpoint)
+    loaded = checkpoint if isinstance(checkpoint, LoadedDanceModel) else load_dance_model(checkpoint)
     options = DanceGenerationOptions(steps=steps, guidance=guidance, seed=seed,  # checked before the song is read
                                      window=None if loaded.kind == DANCE_EDGE_KIND else loaded.window)
     y, sr = load_audio(music, sr=None, duration=seconds, min_duration=1.0 / loaded.fps)
@@ -584,24 +587,91 @@ def describe_dance(dance: Any, loaded: Any, steps: int, seed: int) -> str:
             f"{100 * dance.overlap_error:.1f} cm)")
 
 
-def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = "auto",
+def song_dance_maker(dance_model: Path, *, genre: str = "auto", genre_checkpoint: Path | None = None,
+                     steps: int = 50, legs: str = "planted", seed: int = 0) -> Any:
+    """``film --dance-model RUN``: the run is loaded (and checked) now; returns the ``dance_fn`` of
+    :func:`choreocam.pipelines.film.film`: ``(song analysis, MMD model) → (dance VMD, report entry)``, the dance
+    generated for the whole song, retargeted, starting with the song (at its music offset; before it holds its
+    first pose)."""
+    from choreocam.convert.smpl_retarget import LEG_MODES, smpl_to_vmd
+
+    if legs not in LEG_MODES:
+        raise UsageError(f"--legs must be one of {', '.join(LEG_MODES)}, got {legs!r}")
+    loaded = load_dance_model(Path(dance_model))
+
+    def make(song: Any, mmd_model: Any) -> tuple[Any, dict[str, Any]]:
+        dance, _ = generate_song_dance(Path(song.path), loaded, genre=genre, genre_checkpoint=genre_checkpoint,
+                                       seconds=None, seed=seed, steps=steps, guidance=None)
+        motion = smpl_to_vmd(dance, fps=dance.fps, model=mmd_model, legs=legs)  # type: ignore[arg-type]
+        motion.bones["frame"] += int(song.offset)
+        return motion, {"dance": "model", "run": str(dance_model),
+                        "summary": describe_dance(dance, loaded, steps, seed)}
+
+    return make
+
+
+def _generate_unlearned(music: Path, output: Path, *, dancer: str, library: Path | None, genre: str,
+                        genre_checkpoint: Path | None, intensity: float, seconds: float | None, seed: int,
+                        mmd_model: Any, legs: str) -> str:
+    from choreocam.core.paths import require_file
+    from choreocam.pipelines.dance import write_dance
+    from choreocam.pipelines.library_dance import DANCERS, describe_library_dance, song_library_dance
+
+    require_file(music, what="song")
+    if dancer not in DANCERS:
+        raise UsageError(f"--dancer must be one of {', '.join(DANCERS)}, got {dancer!r}")
+    if dancer == "procedural":
+        from choreocam.audio.io import load_audio
+        from choreocam.pipelines.library_dance import song_beats
+        from choreocam.synth.smpl_dance import generate_smpl_dance, genre_style
+
+        code = "PO" if genre in ("auto", "any", "none") else genre_style(genre).code
+        y, sr = load_audio(music, sr=None, duration=seconds, min_duration=0.5)
+        grid = song_beats(y, sr, fps=60.0)
+        dance = generate_smpl_dance(beat_times=grid.beat_times, downbeat_times=grid.downbeat_times,
+                                    sections=grid.sections, duration_s=grid.duration, genre=code, seed=seed,
+                                    fps=30.0)
+        write_dance(dance, output, model=mmd_model, legs=legs)
+        return (f"wrote {output}: {dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps (procedural "
+                f"dancer, genre {code}, seed {seed})")
+    probs = None
+    if genre == "auto" and genre_checkpoint is not None:
+        from choreocam.audio.io import load_audio
+        from choreocam.training.checkpoint import load_genre_classifier, predict_genre
+
+        net = load_genre_classifier(Path(genre_checkpoint))
+        y, sr = load_audio(music, sr=None, duration=seconds)
+        probs = predict_genre(net, y, sr)
+    dance, lib = song_library_dance(music, library=library, genre=genre, genre_probs=probs, intensity=intensity,
+                                    seed=seed, fps=30.0, seconds=seconds)
+    write_dance(dance, output, model=mmd_model, legs=legs)
+    return f"wrote {output}: " + describe_library_dance(dance, lib, seed)
+
+
+def dance_generate(music: Path, checkpoint: Path | None, output: Path, *, genre: str = "auto",
                    genre_checkpoint: Path | None = None, seconds: float | None = None, seed: int = 0,
                    steps: int = 50, guidance: float | None = None, model: Path | None = None, legs: str = "planted",
-                   progress: Any = None, force: bool = False) -> str:
-    """``choreocam dance generate``: a dance for a song from a ``train dance`` run, written by suffix
-    (``.vmd`` retargeted onto ``model`` or the mannequin, ``.bvh`` SMPL skeleton, ``.npz`` AMASS).
+                   progress: Any = None, force: bool = False, dancer: str = "library", library: Path | None = None,
+                   intensity: float = 0.5) -> str:
+    """``choreocam dance generate``: a dance for a song, written by suffix (``.vmd`` retargeted onto ``model`` or
+    the mannequin, ``.bvh`` SMPL skeleton, ``.npz`` AMASS): from a ``train dance`` run (``checkpoint``), else from
+    the library dancer (default) or the procedural dancer (``dancer``).
 
     Args:
         music: the song.
-        checkpoint: the run directory (or a ``dance_latent`` / ``dance_edge`` checkpoint).
+        checkpoint: the run directory (or a ``dance_latent`` / ``dance_edge`` checkpoint); None: ``dancer``.
         output: ``dance.vmd``, ``dance.bvh`` or ``dance.npz``.
-        genre: ``auto`` (the genre network's prediction with ``genre_checkpoint``, else the unconditional genre
-            with a warning), ``none``, or a genre name of the model (pop, ballet, latin, house).
+        genre: with a run: ``auto`` (the genre network's prediction with ``genre_checkpoint``, else the
+            unconditional genre with a warning), ``none``, or a genre name of the model (pop, ballet, latin, house).
+            With the library dancer: ``auto`` (the genre network's with ``genre_checkpoint``, else by tempo),
+            ``any`` or an AIST++ genre code of the library (PO, BR, …); the procedural dancer: a code.
         genre_checkpoint: a run of ``choreocam genre train``.
         seconds: only the first this many seconds of the song (default: all of it).
         seed, steps, guidance: sampling (guidance None: the model family's default).
         model: PMX/PMD to retarget a ``.vmd`` onto. legs: ``planted`` (default), ``fk`` or ``ik`` (``.vmd``).
         progress: called with ``(step, total)``.
+        dancer: without a run: ``library`` or ``procedural``. library: the library dancer's library file
+            (default the shipped one). intensity: the library dancer's, 0..1.
 
     Raises:
         UsageError: a bad suffix or option, output equal to an input, a run without a generator.
@@ -622,6 +692,10 @@ def dance_generate(music: Path, checkpoint: Path, output: Path, *, genre: str = 
         from choreocam.formats.model import read_model
 
         mmd_model = read_model(model)
+    if checkpoint is None:
+        return _generate_unlearned(music, output, dancer=dancer, library=library, genre=genre,
+                                   genre_checkpoint=genre_checkpoint, intensity=intensity, seconds=seconds, seed=seed,
+                                   mmd_model=mmd_model, legs=legs)
     dance, loaded = generate_song_dance(music, checkpoint, genre=genre, genre_checkpoint=genre_checkpoint,
                                         seconds=seconds, seed=seed, steps=steps, guidance=guidance, progress=progress)
     write_dance(dance, output, model=mmd_model, legs=legs)
