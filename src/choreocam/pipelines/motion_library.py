@@ -12,7 +12,10 @@ Sources:
   from the motion's speed envelope (librosa's tempo estimator on it), its phase as above.
 
 Each sequence's floor is moved to ``y = 0`` (the 5th percentile of its lower ankle, put at the planted-ankle
-height); the pelvis is the translation (EDGE's forward kinematics).
+height); the pelvis is the translation (EDGE's forward kinematics). **Capture glitches** are left out: frames where
+a joint moves faster than :data:`GLITCH_JOINT_SPEED` or the body turns faster than :data:`GLITCH_ROOT_TURN`
+(AIST++'s fits flip the body now and then: 2,228 of the training split's 801,802 frames) make the bars within
+half a beat of them unusable.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ from choreocam.synth.smpl_dance import ANKLE_HEIGHT
 
 __all__ = [
     "AISTPP_ATTRIBUTION",
+    "GLITCH_JOINT_SPEED",
+    "GLITCH_ROOT_TURN",
     "LibraryBuildResult",
     "build_motion_library",
     "library_info",
@@ -55,9 +60,14 @@ AISTPP_ATTRIBUTION = (
     "licensed CC BY 4.0 (https://creativecommons.org/licenses/by/4.0/); the choreography is from the AIST Dance "
     "Video Database (Tsuchida, Fukayama, Hamasaki, Goto, ISMIR 2019). Changed by choreocam: training split only, "
     "resampled onto each sequence's beat grid, floor moved to y = 0, ankle/toe/wrist/hand rotations (near zero in "
-    "AIST++) dropped, rotations stored as float16, cut into 4-beat bars with a transition graph."
+    "AIST++) dropped, rotations stored as float16, cut into 4-beat bars with a transition graph, bars near capture "
+    "glitches left out."
 )
 _SPLITS = ("train", "val", "test", "all")
+#: A joint faster than this (m/s, at 60 fps) is a capture glitch, not dance (AIST++'s 99.9th percentile: 12).
+GLITCH_JOINT_SPEED = 14.0
+#: The body turning faster than this (rad/s) is a capture glitch (the fastest pirouettes turn about 20).
+GLITCH_ROOT_TURN = 25.0
 
 
 @dataclass(frozen=True)
@@ -77,12 +87,14 @@ class LibraryBuildResult:
         return (f"wrote {self.path} ({self.bytes / 1e6:.1f} MB): {len(lib.sequences)} sequences, "
                 f"{self.seconds_of_motion / 60:.1f} min of motion, {lib.n_bars} bars ({genres}), "
                 f"{lib.samples_per_beat} samples per beat, {len(lib.joints)} stored joints, float16 joint error "
-                f"{lib.meta.get('joint_error_float16_mm', float('nan')):.2f} mm{skipped}")
+                f"{lib.meta.get('joint_error_float16_mm', float('nan')):.2f} mm, "
+                f"{lib.meta.get('bars_left_out_near_glitches', 0)} bars left out near capture glitches{skipped}")
 
 
 def motion_tempo(joints: np.ndarray, fps: float, *, lo: float = 60.0, hi: float = 180.0) -> float:
-    """A motion's tempo (BPM) from its speed envelope (librosa's tempo estimator on the negated, centred
-    envelope: beats are where the motion slows), folded into ``[lo, hi)``."""
+    """A motion's tempo (BPM) from its speed envelope: librosa's tempo estimator on its decelerations (beats are
+    where the motion slows), folded into ``[lo, hi)``, then refined within ±6 % (0.25-BPM steps) to the tempo whose
+    folded envelope has the deepest minimum (:func:`envelope_phase`'s contrast)."""
     import librosa
 
     env = motion_speed_envelope(joints, fps=fps)
@@ -95,7 +107,9 @@ def motion_tempo(joints: np.ndarray, fps: float, *, lo: float = 60.0, hi: float 
         bpm *= 2
     while bpm >= hi:
         bpm /= 2
-    return bpm
+    candidates = np.arange(0.94 * bpm, 1.06 * bpm, 0.25)
+    contrast = [envelope_phase(env, fps, float(c))[1] for c in candidates]
+    return float(candidates[int(np.argmax(contrast))])
 
 
 def _source(name: str, genre: str, poses: np.ndarray, pelvis: np.ndarray, fps: float, bpm: float, phase: float | None,
@@ -110,7 +124,25 @@ def _source(name: str, genre: str, poses: np.ndarray, pelvis: np.ndarray, fps: f
                                     samples_per_beat=samples_per_beat)
     contacts = foot_contacts(joints, fps=fps)
     frame = np.clip(np.rint(times * fps).astype(np.int64), 0, len(contacts) - 1)
-    return SourceMotion(name=name, genre=genre, bpm=bpm, poses=p, trans=t, contacts=contacts[frame])
+    glitch = np.flatnonzero(_glitches(poses, joints, fps))
+    usable = np.ones(times.size, bool)
+    if glitch.size:  # samples within one sample spacing of a glitch step (between frames g and g + 1)
+        step = 60.0 / bpm / samples_per_beat
+        near = np.searchsorted((glitch + 0.5) / fps, times)
+        before = np.abs(times - (glitch[np.clip(near - 1, 0, glitch.size - 1)] + 0.5) / fps)
+        after = np.abs(times - (glitch[np.clip(near, 0, glitch.size - 1)] + 0.5) / fps)
+        usable = np.minimum(before, after) > step
+    return SourceMotion(name=name, genre=genre, bpm=bpm, poses=p, trans=t, contacts=contacts[frame], usable=usable)
+
+
+def _glitches(poses: np.ndarray, joints: np.ndarray, fps: float) -> np.ndarray:
+    """``(F − 1,)`` bool: the step from frame t to t + 1 is a capture glitch (module docstring)."""
+    from choreocam.geometry.rotations import axis_angle_to_quaternion
+
+    speed = (np.linalg.norm(np.diff(joints, axis=0), axis=-1) * fps).max(axis=1)
+    q = np.asarray(axis_angle_to_quaternion(poses[:, 0]))
+    turn = 2.0 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=-1)), 0.0, 1.0)) * fps
+    return (speed > GLITCH_JOINT_SPEED) | (turn > GLITCH_ROOT_TURN)
 
 
 def _aistpp_sources(root: Path, split: str, samples_per_beat: int,

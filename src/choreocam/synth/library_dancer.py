@@ -13,6 +13,8 @@ How (deterministic for a seed):
    song always starts a new clip). At the end of a clip the next bar is drawn (softmax, temperature
    ``temperature``) among the graph's successors of the bar just played, by
    ``transition cost + 2·|energy rank − target| + 3·|log(tempo ratio)| + 2·max(0, distance from centre − 0.75 m)``
+   (the graph's successors and the bars of the same genre nearest in pose among those within 8 % of the
+   song's tempo),
    where the target rank follows the section's energy and ``intensity``; bars played in the last
    ``no_repeat_bars`` bars, bars of another genre (with ``genre`` set) and bars of sequences that end
    too soon are left out (when nothing is left, every bar of the genre is a candidate).
@@ -230,6 +232,7 @@ def _plan(lib: MotionLibrary, grid: np.ndarray, first_db: int, sections: Any, op
     allowed &= lib.bar_sample + bar_len + spb // 2 < bar_seq_end
     if not allowed.any():
         raise ConfigError("the motion library has no bar of that genre long enough to play")
+    start_feat = lib.bar_start_feature.astype(np.float32)
     recent: list[int] = []
     plan = _Plan([], [], [], [], [])
     cur, run_left = -1, 0
@@ -244,17 +247,26 @@ def _plan(lib: MotionLibrary, grid: np.ndarray, first_db: int, sections: Any, op
                 cand = lib.graph_next[cur]
                 cost = lib.graph_cost[cur].astype(np.float64)
                 ok = (cand >= 0) & allowed[np.maximum(cand, 0)] & ~np.isin(cand, recent)
-                cand, cost = cand[ok], cost[ok]
+                cand, cost = cand[ok].astype(np.int64), cost[ok]
+                # and the nearest bars at the song's tempo (the graph knows no tempo)
+                near = np.flatnonzero(allowed & (lib.bar_genre == lib.bar_genre[cur])
+                                      & (np.abs(np.log(slot_bpm[k] / lib.bar_bpm)) < 0.08))
+                near = near[~np.isin(near, recent) & ~np.isin(near, cand)]
+                if near.size:
+                    d = start_feat[near] - lib.bar_end_feature[cur].astype(np.float32)
+                    c2 = (d * d).mean(axis=1).astype(np.float64)
+                    best = np.argsort(c2, kind="stable")[: lib.graph_next.shape[1]]
+                    cand, cost = np.concatenate([cand, near[best]]), np.concatenate([cost, c2[best]])
                 here = trans_xz[lib.bar_sample[cur] + bar_len] + plan.offset[-1]
             else:
                 cand, cost = np.zeros(0, np.int64), np.zeros(0)
                 here = np.zeros(2)
-            if cand.size == 0:  # the start, or no graph successor left: any allowed bar
+            if cand.size == 0:  # the start, or no candidate left: any allowed bar
                 cand = np.flatnonzero(allowed & ~np.isin(np.arange(lib.n_bars), recent))
                 if cand.size == 0:
                     cand = np.flatnonzero(allowed)
                 if cur >= 0:
-                    d = lib.bar_start_feature[cand].astype(np.float32) - lib.bar_end_feature[cur].astype(np.float32)
+                    d = start_feat[cand] - lib.bar_end_feature[cur].astype(np.float32)
                     cost = (d * d).mean(axis=1).astype(np.float64)
                 else:
                     cost = np.zeros(cand.size)
@@ -440,7 +452,7 @@ def library_dance(library: MotionLibrary, *, beat_times: Any, duration_s: float,
         w = x * x * (3 - 2 * x)
         quat[sel] = np.asarray(quaternion_slerp(q_prev, q_next, np.broadcast_to(w[:, None], q_prev.shape[:2])))
         trans[sel] = (1 - w[:, None]) * tr_prev + w[:, None] * tr_next
-        bits[sel] = b_prev & b_next
+        bits[sel] = b_prev | b_next  # a foot planted on either side is held (else the fade slides it)
         window[sel] = True
     rot = np.asarray(quaternion_to_matrix(quat))
     contact = np.stack([(bits & 5) > 0, (bits & 10) > 0], axis=1)

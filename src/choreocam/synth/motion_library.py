@@ -110,6 +110,7 @@ class SourceMotion:
         poses: ``(n, 24, 3)`` axis-angle local rotations, one row per beat sample.
         trans: ``(n, 3)`` pelvis position, metres, floor at ``y = 0``.
         contacts: ``(n,)`` uint8 contact bits (:data:`CONTACT_BITS`).
+        usable: ``(n,)`` bool, False on samples near a capture glitch (a bar touching one is left out); None: all.
     """
 
     name: str
@@ -118,6 +119,7 @@ class SourceMotion:
     poses: np.ndarray
     trans: np.ndarray
     contacts: np.ndarray
+    usable: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -304,7 +306,8 @@ def _descriptors(joints: np.ndarray, trans: np.ndarray, at: np.ndarray, samples_
     lo = np.clip(at - 1, 0, len(fj) - 1)
     hi = np.clip(at + 1, 0, len(fj) - 1)
     vel = (fj[hi] - fj[lo]) / np.maximum(hi - lo, 1)[:, None, None] * samples_per_beat
-    return np.concatenate([rel[at].reshape(len(at), -1), vel.reshape(len(at), -1)], axis=1)
+    width = 3 * len(FEATURE_JOINTS)
+    return np.concatenate([rel[at].reshape(len(at), width), vel.reshape(len(at), width)], axis=1)
 
 
 def assemble_library(motions: Sequence[SourceMotion], *, samples_per_beat: int, neighbours: int = 12,
@@ -334,6 +337,8 @@ def assemble_library(motions: Sequence[SourceMotion], *, samples_per_beat: int, 
         if np.asarray(m.poses).shape != (n, SMPL_N_JOINTS, 3) or np.asarray(m.trans).shape != (n, 3) \
                 or np.asarray(m.contacts).shape != (n,):
             raise ConfigError(f"{m.name}: poses (n, 24, 3), trans (n, 3) and contacts (n,) must agree")
+        if m.usable is not None and np.asarray(m.usable).shape != (n,):
+            raise ConfigError(f"{m.name}: usable must be (n,) like the poses")
         if n < bar + 1:
             raise ConfigError(f"{m.name}: {n} samples is shorter than one bar ({bar + 1} samples)")
     genres = tuple(sorted({m.genre for m in motions}))
@@ -351,6 +356,7 @@ def assemble_library(motions: Sequence[SourceMotion], *, samples_per_beat: int, 
     bar_sample, bar_seq, bar_energy, feats_s, feats_e = [], [], [], [], []
     offset = 0
     err_sum, err_n = 0.0, 0
+    dropped = 0
     for q, m in enumerate(motions):
         n = m.poses.shape[0]
         p = decoded[offset:offset + n]
@@ -360,6 +366,13 @@ def assemble_library(motions: Sequence[SourceMotion], *, samples_per_beat: int, 
         err_sum += float(np.linalg.norm(j - j_true, axis=-1).sum())
         err_n += j.shape[0] * j.shape[1]
         first = np.arange(0, n - bar, bar)  # bars that end inside the motion
+        if m.usable is not None:  # leave out bars within half a beat of a glitch (a cross-fade reads that far)
+            bad = np.concatenate([[0], np.cumsum(~np.asarray(m.usable, bool))])
+            lo = np.clip(first - samples_per_beat // 2, 0, n)
+            hi = np.clip(first + bar + samples_per_beat // 2 + 1, 0, n)
+            keep_bar = bad[hi] - bad[lo] == 0
+            dropped += int((~keep_bar).sum())
+            first = first[keep_bar]
         speed = np.linalg.norm(np.diff(j, axis=0), axis=-1).mean(axis=1) * samples_per_beat * m.bpm / 60.0
         csum = np.concatenate([[0.0], np.cumsum(speed)])
         bar_energy.append((csum[first + bar] - csum[first]) / bar)
@@ -389,6 +402,9 @@ def assemble_library(motions: Sequence[SourceMotion], *, samples_per_beat: int, 
     info = dict(meta or {})
     info["joint_error_float16_mm"] = round(1000.0 * err_sum / max(err_n, 1), 4)
     info["stored_joints"] = list(keep)
+    info["bars_left_out_near_glitches"] = dropped
+    if not b_sample.size:
+        raise ConfigError("no bar is left: every bar touches a glitch")
     return MotionLibrary(
         poses=poses16, joints=keep, trans=np.concatenate([np.asarray(m.trans) for m in motions]).astype(np.float32),
         contacts=np.concatenate([np.asarray(m.contacts, np.uint8) for m in motions]),

@@ -631,7 +631,7 @@ def _generate_unlearned(music: Path, output: Path, *, dancer: str, library: Path
         dance = generate_smpl_dance(beat_times=grid.beat_times, downbeat_times=grid.downbeat_times,
                                     sections=grid.sections, duration_s=grid.duration, genre=code, seed=seed,
                                     fps=30.0)
-        write_dance(dance, output, model=mmd_model, legs=legs)
+        write_dance((dance.poses, dance.trans), output, model=mmd_model, legs=legs, fps=dance.fps)
         return (f"wrote {output}: {dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps (procedural "
                 f"dancer, genre {code}, seed {seed})")
     probs = None
