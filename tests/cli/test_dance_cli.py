@@ -75,6 +75,15 @@ def test_two_stages_then_generate_each_format(tmp_path, data, song):
     assert main(["dance", "generate", "--music", str(song), "--checkpoint", str(run), "--genre", "house",
                  "--seconds", "2", "--steps", "2", "-o", str(tmp_path / "dance.vmd")]) == 0
     assert len(read_vmd(tmp_path / "dance.vmd").bones) > 0
+    # film --dance-model: the run's dance, generated for the whole song, starting at the music offset
+    import json
+
+    assert main(["film", str(song), "-o", str(tmp_path / "film"), "--dance-model", str(run), "--genre", "pop",
+                 "--music-offset", "15", "--no-render", "--quiet"]) == 0
+    report = json.loads((tmp_path / "film" / "report.json").read_text())
+    assert report["dance"]["dance"] == "model" and "EnchantDance" in report["dance"]["summary"]
+    film_dance = read_vmd(tmp_path / "film" / "dance.vmd")
+    assert film_dance.bones["frame"].min() == 15 and film_dance.bones["frame"].max() >= 15 + 6 * 30 - 8
     # the same run again: the diffusion stage exists, so a second `train dance` refuses to overwrite it
     with pytest.raises(UsageError, match="not empty"):
         train_dance("dance", data, run, preset="tiny", **KW)

@@ -98,6 +98,7 @@ def test_build_bad_input(aist, tmp_path):
 def test_library_genre():
     lib = small_library()
     assert library_genre("gPO", lib) == "PO"
+    assert library_genre("pop", lib) == "PO" and library_genre("Break", lib) == "BR"
     assert library_genre("any", lib) is None
     assert library_genre("auto", lib) is None
     assert library_genre("auto", lib, genre_probs={"pop": 0.7, "house": 0.3}) == "PO"

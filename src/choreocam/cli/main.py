@@ -313,8 +313,9 @@ def film_cmd(
                                         "motion cut to the song) or procedural.")] = "library",
     library: Annotated[Path | None, typer.Option("--library", help="The library dancer's motion library (default: "
                                                  "the shipped AIST++ one; `dance library build`).")] = None,
-    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any or an AIST++ code (PO, BR, HO, "
-                                       "…); --dance-model: auto, none or a model genre.")] = "auto",
+    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any, an AIST++ code or "
+                                       "name (PO/pop, BR/break, …); --dance-model: auto, none or a model "
+                                       "genre.")] = "auto",
     genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run (for "
                                                           "--genre auto).")] = None,
     dance_intensity: Annotated[float, typer.Option("--dance-intensity", help="Library dancer: 0 (calm) .. 1 "
@@ -671,8 +672,9 @@ def dance_generate_cmd(
                                         "the song) or procedural.")] = "library",
     library: Annotated[Path | None, typer.Option("--library", help="The library dancer's motion library (default: "
                                                  "the shipped AIST++ one).")] = None,
-    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any or an AIST++ code (PO, BR, HO, "
-                                       "…); --checkpoint: auto, none, pop, ballet, latin or house.")] = "auto",
+    genre: Annotated[str, typer.Option("--genre", help="Library dancer: auto, any, an AIST++ code or "
+                                       "name (PO/pop, BR/break, …); --checkpoint: auto, none, pop, ballet, "
+                                       "latin or house.")] = "auto",
     intensity: Annotated[float, typer.Option("--intensity", help="Library dancer: 0 (calm) .. 1 (energetic).")]
     = 0.5,
     genre_checkpoint: Annotated[Path | None, typer.Option("--genre-checkpoint", help="A `genre train` run.")]

@@ -79,7 +79,9 @@ def song_beats(y: np.ndarray, sr: float, *, fps: float = 60.0, offset_s: float =
 
 def library_genre(genre: str, library: MotionLibrary, *, genre_probs: Mapping[str, float] | None = None
                   ) -> str | None:
-    """The library genre to play for ``--genre``: a code of the library (``PO`` or ``gPO``) as it is; ``any``:
+    """The library genre to play for ``--genre``: a code of the library (``PO`` or ``gPO``) or an AIST++ genre
+    name (``pop``, ``break``, ``lock``, ``middle-hip-hop``, ``la-hip-hop``, ``house``, ``waack``, ``krump``,
+    ``street-jazz``, ``ballet-jazz``); ``any``:
     none (tempo fit chooses); ``auto``: the genre network's most probable genre (``genre_probs``) mapped by
     :data:`GENRE_NETWORK_TO_AISTPP` when the library has it, else none.
 
@@ -88,6 +90,10 @@ def library_genre(genre: str, library: MotionLibrary, *, genre_probs: Mapping[st
     """
     if genre in ("any", "none"):
         return None
+    from choreocam.synth.smpl_dance import GENRES
+
+    names = {g.name.lower().replace(" ", "-"): code for code, g in GENRES.items()}
+    genre = names.get(genre.lower().replace(" ", "-"), genre)
     if genre == "auto":
         if not genre_probs:
             return None
