@@ -148,8 +148,10 @@ def song_library_dance(music: PathLike, *, library: PathLike | MotionLibrary | N
 
 def describe_library_dance(dance: LibraryDance, library: MotionLibrary, seed: int) -> str:
     """One line: length, genre, clips, library."""
-    src = "the shipped AIST++ library" if library.path is None or Path(library.path).name == \
-        "aistpp_train.safetensors" else str(library.path)
+    from choreocam.synth.motion_library import bundled_library_path
+
+    shipped = library.path is not None and Path(library.path).resolve() == bundled_library_path().resolve()
+    src = "the shipped AIST++ library" if shipped else str(library.path or "a library in memory")
     return (f"{dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps (library dancer, {src}; genre "
             f"{dance.genre}; {len(dance.clips)} clips from {len({c.sequence for c in dance.clips})} source dances; "
             f"seed {seed})")
