@@ -100,6 +100,23 @@ def test_plan_cuts_on_beats_with_minimum_length_and_phrase_preference():
                   energy=np.zeros(n), fps=FPS, config=cfg, rng=np.random.default_rng(0))
 
 
+def test_plan_cuts_keeps_cutting_after_the_song_ends():
+    """A 120-s dance with a 60-s song: the edit goes on cutting on the continued beat grid (it used to hold one
+    shot to the end), never longer than max_shot_seconds."""
+    n = 3600
+    b = beat_grid(n)
+    song = b.beat_frames < 1800
+    cfg = DirectorConfig()
+    starts = plan_cuts(n, beat_frames=b.beat_frames[song], downbeat_frames=b.downbeat_frames[b.downbeat_frames < 1800],
+                       phrase_frames=np.array([0]), energy=np.where(np.arange(n) < 1800, 0.5, 0.0), fps=FPS,
+                       config=cfg, rng=np.random.default_rng(0))
+    lengths = np.diff(np.concatenate([starts, [n]]))
+    assert lengths.max() <= cfg.max_shot_seconds * FPS + 1
+    late = starts[starts > 1900]
+    assert late.size >= 3
+    assert np.isin(late, b.beat_frames).mean() > 0.9  # on the song's pulse, continued (±0 frames on this grid)
+
+
 def test_azimuth_respects_the_side_or_goes_frontal():
     cfg = DirectorConfig(neutral_probability=0.0)
     rng = np.random.default_rng(0)

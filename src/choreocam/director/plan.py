@@ -1,6 +1,8 @@
 """Cut and shot planning: where to cut (beats, downbeats, phrases, energy) and what each shot is.
 
-Cuts (:func:`plan_cuts`) are placed the way an editor counts bars. From each cut, the next shot's
+Cuts (:func:`plan_cuts`) are placed the way an editor counts bars. Where the timeline runs on past the song
+(a dance longer than its music) or starts before it, the beat grid is continued at the song's tempo, so the
+edit goes on cutting on the pulse to the end. From each cut, the next shot's
 length is drawn in bars from {1, 2, 3, 4, phrase (8 bars)} with weights
 ``exp(−ln²(k / c) / (2σ²))`` (σ = ``shot_length_spread``), where c is set so that the expected length
 is the target T = mean_shot · (1 + energy_cut_gain · (1 − 2ē)) of the energy ē of the next two
@@ -122,6 +124,33 @@ def shot_bars(target_bars: float, *, spread: float, choices: tuple[float, ...], 
     return probs(0.5 * (lo + hi))
 
 
+def _continued_grid(beats: np.ndarray, down: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """The beat and downbeat grids continued to the timeline's ends at the median period of their last (first) eight
+    beats, so a dance longer than its song is still cut on the song's pulse after (before) the music."""
+    if beats.size < 2:
+        return beats, down
+    tail = float(np.median(np.diff(beats[-9:])))
+    head = float(np.median(np.diff(beats[:9])))
+    after = beats[-1] + tail * np.arange(1, int((n_frames - 1 - beats[-1]) / tail) + 1)
+    before = beats[0] - head * np.arange(int(beats[0] / head), 0, -1)
+    per_bar = 4
+    if down.size:
+        per_bar = max(1, int(round(float(np.median(np.diff(down))) / tail))) if down.size > 1 else 4
+    new_after = np.rint(after).astype(np.int64)
+    new_before = np.rint(before).astype(np.int64)
+    grid = np.unique(np.concatenate([new_before, beats, new_after]))
+    grid = grid[(grid >= 0) & (grid < n_frames)]
+    if down.size:  # every per_bar-th continued beat from the last (first) downbeat
+        last = int(np.searchsorted(beats, down[-1]))
+        k_after = np.arange(1, new_after.size + 1) + (beats.size - 1 - last)
+        first = int(np.searchsorted(beats, down[0]))
+        k_before = np.arange(new_before.size, 0, -1) + first
+        down = np.unique(np.concatenate([new_before[k_before % per_bar == 0], down,
+                                         new_after[k_after % per_bar == 0]]))
+        down = down[(down >= 0) & (down < n_frames)]
+    return grid, down
+
+
 def plan_cuts(
     n_frames: int, *, beat_frames: np.ndarray, downbeat_frames: np.ndarray, phrase_frames: np.ndarray,
     energy: np.ndarray, fps: float, config: DirectorConfig, rng: np.random.Generator,
@@ -135,6 +164,7 @@ def plan_cuts(
     if beat_frames.size == 0:
         raise ConfigError("the music has no beats to cut on (beats.beat_frames is empty)")
     down = np.unique(np.asarray(downbeat_frames, dtype=np.int64))
+    beat_frames, down = _continued_grid(beat_frames, down, n_frames)
     cand = down if config.downbeat_only and down.size else beat_frames
     min_len = max(2, int(round(config.min_shot_seconds * fps)))
     max_len = config.max_shot_seconds * fps
