@@ -151,6 +151,18 @@ def row(rep, label: str) -> dict[str, float]:  # noqa: ANN001
     return {c: float(r[c]) if c in r and r[c] is not None else float("nan") for c in COLUMNS}
 
 
+def reference_loaders(root: Path) -> list:
+    """Lazy loaders of every used AIST++ sequence's joints (60 fps): the FID/Div reference set."""
+    def loader(name: str):  # noqa: ANN202
+        def load() -> DanceSequence:
+            m = read_aistpp_motion(root / "motions" / f"{name}.pkl")
+            return DanceSequence(np.asarray(smpl_forward_kinematics(m.poses, m.translation, add_pelvis_rest=True)),
+                                 fps=60.0, name=name)
+        return load
+
+    return [loader(n) for n in aistpp_used_sequences(root)]
+
+
 def sample_songs(samples: Path) -> list[Path]:
     found = sorted({*samples.rglob("*.wav"), *samples.rglob("*.mp3"), *samples.rglob("*.ogg")})
     return [p for p in found if p.stat().st_size > 10_000]
@@ -204,14 +216,7 @@ def main() -> None:
     songs = sample_songs(args.samples) if args.samples.is_dir() else []
     if not songs:
         return
-    def ref_loader(name: str):  # noqa: ANN202
-        def load() -> DanceSequence:
-            m = read_aistpp_motion(root / "motions" / f"{name}.pkl")
-            return DanceSequence(np.asarray(smpl_forward_kinematics(m.poses, m.translation, add_pelvis_rest=True)),
-                                 fps=60.0, name=name)
-        return load
-
-    reference = [ref_loader(n) for n in aistpp_used_sequences(root)]
+    reference = reference_loaders(root)
     print(f"\nReal songs ({len(songs)}, first {args.sample_seconds:g} s each): BAS against the song's tracked beats "
           "and against the next song's; FID/Div against every AIST++ sequence (Bailando protocol)\n")
     print("| model | song | BAS | BAS other song |")

@@ -32,20 +32,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_dance_aistpp import gt_names, row, sample_songs, save, shuffled_music  # noqa: E402
+from bench_dance_aistpp import gt_names, reference_loaders, row, sample_songs, save, shuffled_music  # noqa: E402
 
 from choreocam.audio.beats import beats as track_beats  # noqa: E402
 from choreocam.audio.io import load_audio  # noqa: E402
 from choreocam.data.aistpp import (  # noqa: E402
     aistpp_music_dir,
     aistpp_music_path,
-    aistpp_used_sequences,
-    read_aistpp_motion,
     read_standin_marker,
 )
 from choreocam.evaluation.beat_align import beat_align_score  # noqa: E402
 from choreocam.evaluation.suite import GT_LABEL, DanceSequence, evaluate_dance  # noqa: E402
-from choreocam.geometry.smpl import smpl_forward_kinematics  # noqa: E402
 from choreocam.pipelines.evaluate import evaluate_dance_dirs  # noqa: E402
 from choreocam.pipelines.library_dance import song_beats  # noqa: E402
 from choreocam.synth.library_dancer import LibraryDancerOptions, library_dance  # noqa: E402
@@ -152,13 +149,6 @@ def main() -> None:
     if not songs:
         return
 
-    def ref_loader(name: str):  # noqa: ANN202
-        def load() -> DanceSequence:
-            m = read_aistpp_motion(root / "motions" / f"{name}.pkl")
-            return DanceSequence(np.asarray(smpl_forward_kinematics(m.poses, m.translation, add_pelvis_rest=True)),
-                                 fps=60.0, name=name)
-        return load
-
     dances, beats = [], {}
     for s in songs:
         y, sr = load_audio(s, sr=None)
@@ -176,7 +166,7 @@ def main() -> None:
         other = beat_align_score(j, beats[songs[(k + 1) % len(songs)]])
         print(f"| {s.name} | {grid.duration:.0f} | {d.genre} | {len(d.clips)} | {own:.4f} | {other:.4f} |")
         dances.append(DanceSequence(j, fps=60.0, name=s.stem))
-    rep = evaluate_dance(dances, [ref_loader(n) for n in aistpp_used_sequences(root)], protocol="bailando",
+    rep = evaluate_dance(dances, reference_loaders(root), protocol="bailando",
                          label="library", extras=True)
     r = {**row(rep, "library"), **extras_of(rep, "library")}
     print(f"\n| real songs | FID_k {r['FID_k']:.2f} | FID_g {r['FID_g']:.2f} | Div_k {r['Div_k']:.2f} | "
