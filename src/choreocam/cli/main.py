@@ -27,7 +27,8 @@ app = typer.Typer(
 )
 vmd_app = typer.Typer(help="VMD motion/camera files: dump to JSON and build back.", no_args_is_help=True)
 app.add_typer(vmd_app, name="vmd")
-camera_app = typer.Typer(help="Camera VMDs: generate them for a dance, play them per frame.", no_args_is_help=True)
+camera_app = typer.Typer(help="Camera VMDs: generate them for a dance, play them per frame, measure their style.",
+                         no_args_is_help=True)
 app.add_typer(camera_app, name="camera")
 motion_app = typer.Typer(help="Motion VMDs: play them on a model (forward kinematics, IK).", no_args_is_help=True)
 app.add_typer(motion_app, name="motion")
@@ -354,6 +355,47 @@ def demo_cmd(
 
     typer.echo(demo(output, seconds=seconds, style=style, bpm=bpm, seed=seed, size=size, render=render, force=force,
                     show_progress=not quiet, dancer=dancer, library=library))
+
+
+@camera_app.command("profile")
+def camera_profile_cmd(
+    camera: Annotated[Path, typer.Argument(help="The camera VMD to measure.")],
+    motion: Annotated[Path, typer.Option("--motion", help="The dance VMD it films.")],
+    model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD to play the dance on (default: the "
+                                               "mannequin).")] = None,
+    music: Annotated[Path | None, typer.Option("--music", help="The song (for cut timing on beats).")] = None,
+    music_offset: Annotated[int, typer.Option("--music-offset", help="Motion frame at which the song starts.")] = 0,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the profile as JSON.")] = None,
+    force: Force = False,
+) -> None:
+    """Measure a camera's style: shot lengths and sizes, angles, roll, view angle, zooms, moves, cut timing."""
+    from choreocam.pipelines.camera_profile import profile_files
+
+    typer.echo(profile_files(camera, motion, model=model, music=music, music_offset=music_offset, out=output,
+                             force=force)[1])
+
+
+@camera_app.command("pool")
+def camera_pool_cmd(
+    profiles: Annotated[list[Path], typer.Argument(help="Profiles (camera profile -o) to pool into one style.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The pooled profile (JSON).")],
+    force: Force = False,
+) -> None:
+    """Pool camera profiles into one style profile (counts added)."""
+    from choreocam.pipelines.camera_profile import pool_files
+
+    typer.echo(pool_files(list(profiles), output, force=force))
+
+
+@camera_app.command("distance")
+def camera_distance_cmd(
+    a: Annotated[Path, typer.Argument(help="A camera profile.")],
+    b: Annotated[Path, typer.Argument(help="Another camera profile.")],
+) -> None:
+    """How far two camera styles are apart: per statistic (0..1) and in total."""
+    from choreocam.pipelines.camera_profile import distance_files
+
+    typer.echo(distance_files(a, b))
 
 
 @camera_app.command("generate")
