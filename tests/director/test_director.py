@@ -41,18 +41,23 @@ def directed(dance, beats):
     return direct_camera(dance, beats=beats)
 
 
-def test_dancer_stays_in_frame_and_the_framed_part_too(directed, dance):
-    stats = shot_statistics(directed, joints=dance)
-    assert stats["dancer_missing_rate"] < 0.01
+def _outside(directed, dance) -> int:
+    """Frames in which part of the framed body part is outside the frame."""
     body = resolve_body(dance)
     p = directed.track.pose
-    outside = 0
+    out = 0
     for s in directed.shots:
         sl = slice(s.start_frame, s.end_frame)
         pose = CameraPose(p.eye[sl], p.x_axis[sl], p.y_axis[sl], p.z_axis[sl])
         vis = joint_visibility(body.part_points(FRAMING[s.size].contain)[sl], pose, directed.track.samples.fov[sl])
-        outside += int((~vis.all(axis=1)).sum())
-    assert outside <= 0.01 * N
+        out += int((~vis.all(axis=1)).sum())
+    return out
+
+
+def test_dancer_stays_in_frame_and_the_framed_part_too(directed, dance):
+    stats = shot_statistics(directed, joints=dance)
+    assert stats["dancer_missing_rate"] < 0.01
+    assert _outside(directed, dance) <= 0.01 * N
 
 
 def test_shots_cover_the_dance_and_respect_the_minimum_length(directed):
@@ -187,3 +192,37 @@ def test_bad_config_raises(kw, match):
 def test_a_song_shorter_than_the_minimum_shot_is_one_shot():
     cam = direct_camera(synthetic_dance(30), beats=beat_grid(30, first=3))
     assert len(cam.shots) == 1 and cam.track.pose.eye.shape == (30, 3)
+
+
+def test_dutch_angles_low_and_high_angles_and_zooms_keep_the_dancer_framed(dance, beats):
+    """Every new move on the synthetic dancer (walks, spins, jumps): the framed part stays in frame, and the
+    camera profile measures what was asked for."""
+    from choreocam.director.analysis import cut_starts
+    from choreocam.director.profile import camera_profile
+
+    cfg = DirectorConfig(dutch_probability=0.6, low_angle_probability=0.3, high_angle_probability=0.3,
+                         zoom_probability=0.4, dolly_zoom_probability=0.3, seed=3)
+    cam = direct_camera(dance, beats=beats, config=cfg)
+    moves = {s.move for s in cam.shots}
+    assert {"zoom_in", "zoom_out", "dolly_zoom"} & moves
+    assert any(abs(s.roll) >= 8 for s in cam.shots) and any(s.elevation < 0 for s in cam.shots)
+    assert shot_statistics(cam, joints=dance)["dancer_missing_rate"] == 0.0
+    assert _outside(cam, dance) <= 0.01 * N
+    assert np.asarray(cam.track.pose.eye)[:, 1].min() > 0.0  # low angles never put the eye under the floor
+    prof = camera_profile(cam.track, dance, cut_starts(cam.motion), fps=FPS)
+    roll = prof.distribution("roll")
+    assert roll["dutch"] + roll["strong"] > 0.2
+    assert prof.distribution("vertical")["low"] > 0.05 and prof.distribution("vertical")["high"] > 0.05
+    assert prof.scalar("zooms_per_minute") > 2
+    classic = camera_profile(direct_camera(dance, beats=beats).track, dance, cut_starts(direct_camera(
+        dance, beats=beats).motion), fps=FPS)
+    assert classic.distribution("roll")["level"] == 1.0 and classic.scalar("zooms_per_minute") == 0.0
+
+
+def test_the_style_knobs_are_checked():
+    with pytest.raises(ConfigError, match="dutch_probability must be in"):
+        DirectorConfig(dutch_probability=1.5)
+    with pytest.raises(ConfigError, match="low_angle_probability \\+ high_angle_probability"):
+        DirectorConfig(low_angle_probability=0.7, high_angle_probability=0.6)
+    with pytest.raises(ConfigError, match="dutch_degrees must be"):
+        DirectorConfig(dutch_degrees=(20.0, 10.0))

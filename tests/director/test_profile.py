@@ -125,3 +125,48 @@ def test_profile_commands(tmp_path, capsys):
     (tmp_path / "old.json").write_text(json.dumps({**doc, "version": 0}))
     assert main(["camera", "distance", str(tmp_path / "a.json"), str(tmp_path / "old.json")]) == 2
     assert "version 0" in capsys.readouterr().err
+
+
+def test_profile_plot(tmp_path):
+    from PIL import Image
+
+    from choreocam.render.plots import plot_camera_profile
+
+    p = _profile(tmp_path, [(0, -40.0, (0, 10, 0), (0, 0, 0.2), 30), (N - 1, -40.0, (0, 10, 0), (0, 0, 0.2), 20)])
+    assert p.shots and p.shots[0]["start_s"] == 0.0 and p.shots[-1]["end_s"] == pytest.approx(p.seconds)
+    out = plot_camera_profile({"a": {k: p.distribution(k) for k in ("size", "roll")}}, tmp_path / "p.png",
+                              shots=[(s["start_s"], s["end_s"], s["size"]) for s in p.shots])
+    with Image.open(out) as im:
+        assert im.size[0] > 500 and len(set(im.convert("RGB").getdata())) > 10  # drawn, not blank
+    with pytest.raises(ConfigError, match="expected start < end"):
+        plot_camera_profile({"a": {}}, tmp_path / "q.png", shots=[(2.0, 1.0, "full")])
+    with pytest.raises(ConfigError, match="PNG"):
+        plot_camera_profile({"a": {"size": p.distribution("size")}}, tmp_path / "q.jpg")
+
+
+def test_styles_drive_the_director(tmp_path, capsys):
+    """--style: classic (the old director), animator (the shipped pool), or any profile JSON."""
+    from choreocam.cli.main import main
+    from choreocam.director.profile import load_style, style_config
+    from tests.fixtures.render_builders import dance_vmd, song
+
+    assert load_style("classic") is None
+    animator = load_style("animator")
+    assert len(animator.sources) == 5 and animator.shots == []  # pooled counts only
+    cfg = style_config(animator, seed=4)
+    assert cfg.seed == 4 and cfg.dutch_probability > 0.1 and cfg.zoom_probability > 0.05
+    assert cfg.mean_shot_seconds == pytest.approx(60.0 / animator.shots_per_minute)
+    rolled = _profile(tmp_path, [(0, -40.0, (0, 10, 0), (0, 0, math.radians(15)), 30),
+                                 (N - 1, -40.0, (0, 10, 0), (0, 0, math.radians(15)), 30)], name="r.vmd")
+    assert style_config(rolled).dutch_probability == pytest.approx(1.0)
+    (tmp_path / "rolled.json").write_text(json.dumps(rolled.to_json()))
+    wav = song(tmp_path / "s.wav", seconds=4.0)
+    dance = dance_vmd(tmp_path / "d.vmd", frames=120)
+    for style in ("classic", "animator", str(tmp_path / "rolled.json")):
+        assert main(["camera", "generate", "--music", str(wav), "--motion", str(dance), "--style", style, "-o",
+                     str(tmp_path / "c.vmd"), "--force"]) == 0
+    assert "dancer missing in 0.0 %" in capsys.readouterr().out
+    assert main(["camera", "generate", "--music", str(wav), "--motion", str(dance), "--style",
+                 str(tmp_path / "none.json"), "-o", str(tmp_path / "c.vmd"), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "style profile" in err and len(err.strip().splitlines()) == 1

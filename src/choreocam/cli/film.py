@@ -77,16 +77,19 @@ def _summary(result) -> str:  # noqa: ANN001 - FilmResult
 
 
 def director_config(*, seed: int, shots_per_minute: float | None = None, intensity: float | None = None,
-                    shot_mix: str | None = None):  # noqa: ANN201 - a DirectorConfig
-    """The director's style from command-line knobs (``None`` keeps a default).
+                    shot_mix: str | None = None, style: str = "classic"):  # noqa: ANN201 - a DirectorConfig
+    """The director's style from command-line knobs (``None`` keeps a default) on top of ``style``
+    (``classic``, ``animator`` or a profile JSON: :func:`choreocam.director.profile.style_config`).
 
     ``shot_mix`` is ``"long=1,full=3,medium=2,closeup=1,face=0.5"`` (relative weights; sizes left out weigh 0).
     """
     import dataclasses
 
     from choreocam.director import SHOT_SIZES, DirectorConfig
+    from choreocam.director.profile import load_style, style_config
 
-    cfg = DirectorConfig(seed=seed)
+    profile = load_style(style)
+    cfg = DirectorConfig(seed=seed) if profile is None else style_config(profile, seed=seed)
     changes: dict = {}
     if shots_per_minute is not None:
         if not 1.0 <= shots_per_minute <= 60.0:
@@ -153,7 +156,7 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
          camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0,
          dancer: str = "library", library: Path | None = None, genre: str = "auto",
          genre_checkpoint: Path | None = None, dance_intensity: float = 0.5, dance_model: Path | None = None,
-         dance_steps: int = 50, legs: str = "planted") -> str:
+         dance_steps: int = 50, legs: str = "planted", style: str = "animator") -> str:
     from choreocam.pipelines.film import film as run
 
     dance_fn = None
@@ -166,11 +169,12 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
                                     legs=legs, seed=seed)  # the run is checked before any other work
 
     _director(camera)
-    style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
+    style_cfg = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
+                                style=style)
     probs = song_genre_probs(song, genre, genre_checkpoint) if dance is None and dance_fn is None \
         and dancer == "library" else None
-    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force, director=style,
-                       dancer=dancer, library=library, genre=genre, genre_probs=probs,
+    options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force,
+                       director=style_cfg, dancer=dancer, library=library, genre=genre, genre_probs=probs,
                        dance_intensity=dance_intensity)
     camera_fn = None
     if camera == "model":
@@ -182,7 +186,8 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
             return learned(analysis, joints)[0]
     with stage_progress(enabled=show_progress) as update:
         result = run(song, out_dir, dance=dance, model=model, options=options, progress=update, camera_fn=camera_fn,
-                     camera_name="classic" if camera_fn is None else f"model ({camera_checkpoint})", dance_fn=dance_fn)
+                     camera_name=f"classic director, style {style}" if camera_fn is None
+                     else f"model ({camera_checkpoint})", dance_fn=dance_fn)
     return _summary(result)
 
 
@@ -191,7 +196,7 @@ def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: 
     from choreocam.pipelines.film import demo as run
 
     options = _options(music_offset=0, seed=seed, size=size, render=render, force=force, dancer=dancer,
-                       library=library, genre="any")
+                       library=library, genre="any", director=director_config(seed=seed, style="animator"))
     with stage_progress(enabled=show_progress) as update:
         result = run(out_dir, seconds=seconds, style=style, bpm=bpm, options=options, progress=update)
     song = result.report["generated_song"]
@@ -229,7 +234,8 @@ def _model_camera(checkpoint: Path, *, seed: int, steps: int, gw1: float, gw2: f
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
                     music_offset: float, seed: int, shots_per_minute: float | None = None,
                     intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
-                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False) -> str:
+                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False,
+                    style: str = "animator") -> str:
     from choreocam.convert.mannequin import build_mannequin
     from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, warn_unmatched_bones
     from choreocam.core.paths import check_output, require_file
@@ -239,7 +245,8 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
     from choreocam.pipelines.film import FPS, analyse_song, direct_song
 
     _director(director)
-    style = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix)
+    style_cfg = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
+                                style=style)
     if output.suffix.lower() != ".vmd":
         raise UsageError(f"{output}: the camera must be written as a .vmd file")
     check_frame_offset(music_offset, name="--music-offset")
@@ -266,7 +273,7 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
         return (f"wrote {output}: {len(motion_out.cameras)} camera keys, {len(cam.cuts) + 1} shots over "
                 f"{song.n_frames / FPS:.1f} s (learned camera from {checkpoint}, {steps} DDIM steps, "
                 f"gw1 {gw1:g}, gw2 {gw2:g}, seed {seed})")
-    camera = direct_song(joints, song, config=style)
+    camera = direct_song(joints, song, config=style_cfg)
     write_vmd(camera.motion, output)
     stats = shot_statistics(camera, joints=joints, fps=FPS)
     return (f"wrote {output}: {len(camera.motion.cameras)} camera keys, {stats['n_shots']} shots "

@@ -290,6 +290,8 @@ def film_cmd(
         float, typer.Option("--music-offset", help="Motion frame at which the song starts (WAVEFILE: 160).")
     ] = 0,
     camera: Annotated[str, typer.Option("--camera", help="classic (the director) or model (learned).")] = "classic",
+    style: Annotated[str, typer.Option("--style", help="The director's style: animator (pooled from MMD animators' "
+                                       "cameras), classic, or a profile JSON (camera profile/pool).")] = "animator",
     camera_checkpoint: Annotated[
         Path | None, typer.Option("--camera-checkpoint", help="With --camera model: a `train camera` run.")
     ] = None,
@@ -331,7 +333,8 @@ def film_cmd(
                     size=size, render=render, force=force, show_progress=not quiet,
                     shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
                     camera_checkpoint=camera_checkpoint, steps=steps, dancer=dancer, library=library, genre=genre,
-                    genre_checkpoint=genre_checkpoint, dance_intensity=dance_intensity, dance_model=dance_model))
+                    genre_checkpoint=genre_checkpoint, dance_intensity=dance_intensity, dance_model=dance_model,
+                    style=style))
 
 
 @app.command("demo")
@@ -366,13 +369,15 @@ def camera_profile_cmd(
     music: Annotated[Path | None, typer.Option("--music", help="The song (for cut timing on beats).")] = None,
     music_offset: Annotated[int, typer.Option("--music-offset", help="Motion frame at which the song starts.")] = 0,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the profile as JSON.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Draw the shot timeline and distributions (PNG).")]
+    = None,
     force: Force = False,
 ) -> None:
     """Measure a camera's style: shot lengths and sizes, angles, roll, view angle, zooms, moves, cut timing."""
     from choreocam.pipelines.camera_profile import profile_files
 
     typer.echo(profile_files(camera, motion, model=model, music=music, music_offset=music_offset, out=output,
-                             force=force)[1])
+                             plot=plot, force=force)[1])
 
 
 @camera_app.command("pool")
@@ -407,6 +412,8 @@ def camera_generate_cmd(
         Path | None, typer.Option("--model", help="PMX/PMD model the dance plays on (default: the mannequin).")
     ] = None,
     director: Annotated[str, typer.Option("--director", help="classic, or model (with --checkpoint).")] = "classic",
+    style: Annotated[str, typer.Option("--style", help="The classic director's style: animator (pooled from MMD "
+                                       "animators' cameras), classic, or a profile JSON.")] = "animator",
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="A run of `choreocam train camera`: the learned camera.")
     ] = None,
@@ -433,7 +440,7 @@ def camera_generate_cmd(
 
     typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
                                seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
-                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force))
+                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force, style=style))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."

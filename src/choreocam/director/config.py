@@ -36,6 +36,13 @@ class DirectorConfig:
         margin: the framed part stays within this fraction of the frame (|X|, |Y| ≤ margin, DCM units).
         key_tolerance: largest in-between error of the fitted keys, as a fraction of the camera distance.
         downbeat_only: cut only on downbeats (else any beat, downbeats and phrase starts preferred).
+        dutch_probability: chance that a shot is a Dutch angle (rolled by ``dutch_degrees``, either way; a
+            third of them roll during the shot); 0 never (the classical style).
+        dutch_degrees: (min, max) roll of a Dutch shot in degrees.
+        low_angle_probability, high_angle_probability: chance that a shot looks up at the dancer from below
+            (elevation −20..−6°) or down from above (25..40°) instead of its size's own range.
+        zoom_probability: chance that a shot's move is an in-shot zoom (in or out by a factor 1.25–1.6 of the
+            view angle, the camera holding); dolly_zoom_probability: a dolly-zoom (Vertigo) instead.
         seed: seed of the numpy Generator behind every choice; the same seed gives the same camera.
     """
 
@@ -53,6 +60,12 @@ class DirectorConfig:
     margin: float = 0.85
     key_tolerance: float = 0.008
     downbeat_only: bool = False
+    dutch_probability: float = 0.0
+    dutch_degrees: tuple[float, float] = (8.0, 22.0)
+    low_angle_probability: float = 0.0
+    high_angle_probability: float = 0.0
+    zoom_probability: float = 0.0
+    dolly_zoom_probability: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -81,6 +94,17 @@ class DirectorConfig:
         number("neutral_probability", 0.0, 1.0)
         number("margin", 0.3, 1.0)
         number("key_tolerance", 0.0, 0.1, lo_open=True)
+        for name in ("dutch_probability", "low_angle_probability", "high_angle_probability", "zoom_probability",
+                     "dolly_zoom_probability"):
+            number(name, 0.0, 1.0)
+        if self.low_angle_probability + self.high_angle_probability > 1.0:
+            raise ConfigError("DirectorConfig.low_angle_probability + high_angle_probability must be at most 1")
+        if self.zoom_probability + self.dolly_zoom_probability > 1.0:
+            raise ConfigError("DirectorConfig.zoom_probability + dolly_zoom_probability must be at most 1")
+        dd = self.dutch_degrees
+        if (not isinstance(dd, tuple) or len(dd) != 2 or not all(isinstance(v, numbers.Real) for v in dd)
+                or not 0.0 < dd[0] <= dd[1] <= 45.0):
+            raise ConfigError(f"DirectorConfig.dutch_degrees must be (min, max) with 0 < min <= max <= 45, got {dd!r}")
         mix = self.size_mix
         if (not isinstance(mix, tuple) or len(mix) != len(SHOT_SIZES)
                 or any(isinstance(w, bool) or not isinstance(w, numbers.Real) or not w >= 0 for w in mix)

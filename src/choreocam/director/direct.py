@@ -34,6 +34,7 @@ from choreocam.director.plan import (
     choose_azimuth,
     choose_move,
     choose_size,
+    choose_style,
     face_azimuth,
     plan_cuts,
 )
@@ -47,6 +48,10 @@ __all__ = ["DirectedCamera", "direct_camera"]
 STATIC_SLACK = 1.35
 #: A tight size is kept only when some allowed azimuth sees the face this well on average (plan.face_view).
 FACE_MIN = 0.7
+#: The camera's eye stays at least this fraction of the dancer's height above the floor.
+FLOOR_CLEARANCE = 0.05
+#: Moves whose camera holds its place (the static-slack rule applies to them).
+_HOLDING = ("static", "zoom_in", "zoom_out")
 #: Seconds of smoothing of the head's facing used to aim tight shots at the face.
 HEAD_SMOOTHING_SECONDS = 0.3
 
@@ -60,7 +65,7 @@ def _orbit_delta(plan: MovePlan, azimuth: float, size: str) -> float:
 
 def _move_args(plan: MovePlan, azimuth: float, size: str) -> dict[str, object]:
     return dict(move=plan.move, yaw_delta=_orbit_delta(plan, azimuth, size), elevation_end=plan.elevation_end,
-                dolly_ratio=plan.dolly_ratio)
+                dolly_ratio=plan.dolly_ratio, fov_end=plan.fov_end)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +174,8 @@ def direct_camera(
     head_heading = np.degrees(np.arctan2(hf[:, 0], hf[:, 2]))
     phrase_set = set(phrase_frames.tolist())
 
+    # the eye stays above the floor (the lowest the feet go) by a twentieth of the dancer's height
+    floor_clear = min(0.0, float(body.level("feet").min())) + FLOOR_CLEARANCE * body.height
     shots: list[Shot] = []
     cams: list[ShotCamera] = []
     counts = {m: 0 for m in MOVES}
@@ -192,8 +199,12 @@ def direct_camera(
         fr = FRAMING[size]
         fov = int(rng.integers(fr.fov[0], fr.fov[1] + 1))
         elevation = float(rng.uniform(*fr.elevation))
+        angle, roll, zoom = choose_style(size, fov, config=config, rng=rng)
+        if angle is not None:
+            elevation = float(rng.uniform(*angle))
+        roll_start, roll_end = roll if roll is not None else (0.0, None)
         excluded: set[str] = set()
-        plan = choose_move(size, energy_s, elevation, config=config, rng=rng, counts=counts)
+        plan = zoom or choose_move(size, energy_s, elevation, config=config, rng=rng, counts=counts)
         for attempt in range(3):
             drawn = choose_azimuth(side_in, config=config, rng=rng, force_neutral=attempt == 2, size=size)
             if attempt == 2 and plan.move == "orbit":  # a forced frontal shot stays frontal at its start
@@ -212,13 +223,23 @@ def direct_camera(
                         if score > best[0] + 1e-9:
                             best, plan = (score, a), trial
                     az = best[1]
-                cam = solve_shot(body, s, t, size=size, yaw=float(wrap_degrees(heading[s] + az)), elevation=elevation,
-                                 fov=fov, thirds_sign=float(np.sign(az)) if abs(az) >= config.neutral_degrees else 0.0,
-                                 fps=fps, margin=config.margin, **_move_args(plan, az, size))
-                if plan.move != "static" or cam.distance[0] <= STATIC_SLACK * cam.nominal_distance:
+                for _ in range(4):  # a low angle from afar would put the eye under the floor: lift it just enough
+                    cam = solve_shot(body, s, t, size=size, yaw=float(wrap_degrees(heading[s] + az)),
+                                     elevation=elevation, fov=fov,
+                                     thirds_sign=float(np.sign(az)) if abs(az) >= config.neutral_degrees else 0.0,
+                                     fps=fps, margin=config.margin, roll=roll_start, roll_end=roll_end,
+                                     **_move_args(plan, az, size))
+                    if float(cam.eye[:, 1].min()) >= floor_clear:
+                        break
+                    need = float(np.degrees(np.arcsin(np.clip(
+                        (floor_clear - cam.channels[:, 1]) / np.maximum(cam.distance, 1e-9), -1.0, 1.0))).max()) + 1.0
+                    elevation = max(elevation, need)
+                    if plan.elevation_end is not None:
+                        plan = dataclasses.replace(plan, elevation_end=max(plan.elevation_end, need))
+                if plan.move not in _HOLDING or cam.distance[0] <= STATIC_SLACK * cam.nominal_distance:
                     break
                 # the dancer travels too far for a still camera: another move, drawn the same way
-                excluded.add("static")
+                excluded.update(_HOLDING)
                 plan = choose_move(size, energy_s, elevation, config=config, rng=rng, counts=counts, exclude=excluded)
             az_out, side_out = camera_sides(cam.eye[:1], body, np.array([s]), heading,
                                             neutral_degrees=config.neutral_degrees)
@@ -226,7 +247,7 @@ def direct_camera(
                 break
         counts[plan.move] += 1
         shots.append(Shot(start_frame=s, end_frame=t, size=size, move=plan.move, azimuth=float(az_out[0]),
-                          side=int(side_out[0]), fov=fov, elevation=elevation))
+                          side=int(side_out[0]), fov=fov, elevation=elevation, roll=roll_start))
         cams.append(cam)
         prev_size, prev_eye = size, cam.eye[-1]
 

@@ -3,9 +3,11 @@
 Camera model (right-handed, y up, MMD units; angles in degrees): the camera sits in the direction
 o = (cos φ sin ψ, sin φ, cos φ cos ψ) from where it looks, with yaw ψ (0 = on the +z side, which is
 in front of a dancer who faces +z) and elevation φ (positive: above, looking down). Its axes are
-facing z = −o, right x = (cos ψ, 0, −sin ψ) and up y = o × x, and it never rolls. In MMD key
-values (convention ``"mmd"`` of :mod:`choreocam.geometry.camera`) this is rotation (−φ, ψ, 0) in
-radians, distance −D and interest point = the aim point A with z negated.
+facing z = −o, right x = (cos ψ, 0, −sin ψ) and up y = o × x; a Dutch angle rolls x and y about z by ρ
+(x' = cos ρ·x + sin ρ·y, y' = cos ρ·y − sin ρ·x). In MMD key values (convention ``"mmd"`` of
+:mod:`choreocam.geometry.camera`) this is rotation (−φ, ψ, −ρ) in radians, distance −D and interest
+point = the aim point A with z negated. The solve below uses the rolled axes and a per-frame view angle,
+so a rolled, rolling, zooming or dolly-zooming shot keeps the same guarantee.
 
 Framing a part (solved, not guessed): the framed part's centre C must appear at image position
 (u, v) (DanceCamera3D's tan-normalised units, ±1 = the square visibility frame of spec §6.2), so
@@ -43,6 +45,7 @@ __all__ = [
     "line_of_action",
     "mmd_channels",
     "required_distance",
+    "rolled_axes",
     "smooth",
     "solve_shot",
 ]
@@ -113,14 +116,22 @@ def required_distance(
 
 
 def mmd_channels(aim: np.ndarray, yaw: np.ndarray, pitch: np.ndarray, distance: np.ndarray,
-                 fov: np.ndarray) -> np.ndarray:
-    """(n, 8) MMD channels [target x, y, z (left-handed), rotation x, y, z, distance, fov] (module docstring)."""
+                 fov: np.ndarray, roll: np.ndarray | float = 0.0) -> np.ndarray:
+    """(n, 8) MMD channels [target x, y, z (left-handed), rotation x, y, z, distance, fov] (module docstring);
+    ``roll`` (degrees) turns the picture clockwise as seen by the viewer (MMD rotation z = −roll)."""
     n = aim.shape[0]
     return np.column_stack([
         aim[:, 0], aim[:, 1], -aim[:, 2],
-        -np.radians(np.broadcast_to(pitch, (n,))), np.radians(np.broadcast_to(yaw, (n,))), np.zeros(n),
+        -np.radians(np.broadcast_to(pitch, (n,))), np.radians(np.broadcast_to(yaw, (n,))),
+        -np.radians(np.broadcast_to(roll, (n,))),
         -np.broadcast_to(distance, (n,)), np.broadcast_to(fov, (n,)).astype(np.float64),
     ])
+
+
+def rolled_axes(x: np.ndarray, y: np.ndarray, roll: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """The right and up axes of a camera rolled by ``roll`` degrees about its facing (``mmd_channels``' roll)."""
+    r = np.radians(np.asarray(roll, dtype=np.float64))[..., None]
+    return np.cos(r) * x + np.sin(r) * y, np.cos(r) * y - np.sin(r) * x
 
 
 def line_of_action(body: Body, *, fps: float, window_seconds: float = 1.0) -> np.ndarray:
@@ -184,6 +195,7 @@ def solve_shot(
     body: Body, start: int, end: int, *, size: str, move: str, yaw: float, elevation: float, fov: int,
     thirds_sign: float, fps: float, margin: float, yaw_delta: float = 0.0, elevation_end: float | None = None,
     dolly_ratio: float = 1.0, smoothing_scale: float = 1.0, head_margin: float | None = None,
+    roll: float = 0.0, roll_end: float | None = None, fov_end: float | None = None,
 ) -> ShotCamera:
     """Solve the camera of one shot over frames ``start .. end − 1`` (module docstring).
 
@@ -194,7 +206,11 @@ def solve_shot(
         move: ``static`` (nothing moves; the distance holds the whole shot's dancer), ``follow`` (the
             camera travels with the dancer), ``dolly_in`` / ``dolly_out`` (the distance eases between
             ``dolly_ratio`` × and 1 × the composition distance), ``orbit`` (the yaw eases by ``yaw_delta``)
-            or ``crane`` (the elevation eases to ``elevation_end``). Every move but static follows the dancer.
+            or ``crane`` (the elevation eases to ``elevation_end``), ``zoom_in`` / ``zoom_out`` (the camera
+            holds, as static, while the view angle eases from ``fov`` to ``fov_end``; the tightest moment
+            frames the size) or ``dolly_zoom`` (the view angle eases to ``fov_end`` while the distance keeps
+            the dancer's size: the background stretches). Every move but static and the zooms follows the
+            dancer.
         yaw, elevation: degrees at the shot start (:func:`camera_axes`).
         fov: integer vertical view angle in degrees.
         thirds_sign: −1, 0 or +1: which side the tight sizes put the dancer (×FramingTarget.thirds).
@@ -203,6 +219,8 @@ def solve_shot(
         smoothing_scale: multiplies the size's smoothing window.
         head_margin: the eyes, the head top and the head sphere stay within this fraction of the frame
             (default :data:`HEAD_MARGIN`; never less than ``margin``).
+        roll, roll_end: Dutch angle in degrees at the start, and at the end (a rolling Dutch; default: held).
+        fov_end: the view angle at the end of a zoom or dolly-zoom (default: ``fov`` throughout).
     """
     fr = FRAMING[size]
     n = end - start
@@ -223,7 +241,8 @@ def solve_shot(
     centre = np.column_stack([xz[:, 0], height, xz[:, 1]])
     width = max(1, int(round(fr.smoothing * smoothing_scale * fps)))
     half = width // 2
-    if move == "static":
+    holds = move in ("static", "zoom_in", "zoom_out")
+    if holds:
         centre_s = np.repeat(centre.mean(axis=0, keepdims=True), n, axis=0)
     else:
         if hang and half >= 2:
@@ -232,10 +251,17 @@ def solve_shot(
             centre[:, 1] = maximum_filter1d(centre[:, 1], size=2 * (half // HEAD_LOOKAHEAD_DIVISOR) + 1,
                                             mode="nearest")
         centre_s = smooth(centre, width)
-    t = float(tan_half(fov))
-    d_nom = extent_nom / (2.0 * fr.fill * t)
-
     ease = ease_weights(n)
+    zooms = fov_end is not None and move in ("zoom_in", "zoom_out", "dolly_zoom")
+    fov_t = float(fov) + (float(fov_end) - float(fov)) * ease if zooms else np.full(n, float(fov))
+    t = np.asarray(tan_half(fov_t), dtype=np.float64)
+    if move == "dolly_zoom":
+        d_nom_t = extent_nom / (2.0 * fr.fill * t)  # the dancer's size held as the view angle changes
+        d_nom = float(d_nom_t[0])
+    else:
+        d_nom = extent_nom / (2.0 * fr.fill * float(t.min()))  # a zoom's tightest moment frames the size
+        d_nom_t = np.full(n, d_nom)
+    roll_t = roll + ((roll_end - roll) * ease if roll_end is not None else 0.0) * np.ones(n)
     yaw_t = yaw + (yaw_delta * ease if move == "orbit" else 0.0)
     e_end = elevation if elevation_end is None or move != "crane" else elevation_end
     pitch_t = elevation + (e_end - elevation) * ease
@@ -245,6 +271,8 @@ def solve_shot(
     elif move == "dolly_out":
         shape = 1.0 + (dolly_ratio - 1.0) * ease
     x, y, z, _ = camera_axes(np.broadcast_to(yaw_t, (n,)), np.broadcast_to(pitch_t, (n,)))
+    if np.any(roll_t != 0.0):
+        x, y = rolled_axes(x, y, roll_t)
     u, v = thirds_sign * fr.thirds, fr.centre_v
     req = required_distance(body.part_points(fr.contain, with_head=False)[sl], centre_s, x, y, z, t, u=u, v=v,
                             margin=margin)
@@ -258,15 +286,15 @@ def solve_shot(
                           margin_x=hm * PICTURE_ASPECT),
     ])
     d_min = MIN_DISTANCE_FRACTION * body.height
-    if move == "static":
+    if holds:
         dist = np.full(n, max(d_nom, float(req.max()), d_min))
     else:
         guard = maximum_filter1d(req, size=2 * half + 1, mode="nearest") if half else req
-        dist = smooth(np.maximum.reduce([d_nom * shape, guard, np.full(n, d_min)]), width)
+        dist = smooth(np.maximum.reduce([d_nom_t * shape, guard, np.full(n, d_min)]), width)
     aim = centre_s - (dist * t)[:, None] * (u * x + v * y)
     eye = aim - dist[:, None] * z
-    channels = mmd_channels(aim, np.broadcast_to(yaw_t, (n,)), np.broadcast_to(pitch_t, (n,)), dist,
-                            np.full(n, float(fov)))
+    channels = mmd_channels(aim, np.broadcast_to(yaw_t, (n,)), np.broadcast_to(pitch_t, (n,)), dist, fov_t,
+                            roll=roll_t)
     return ShotCamera(channels=channels, eye=eye, distance=dist, nominal_distance=d_nom)
 
 

@@ -43,8 +43,8 @@ from choreocam.director.config import DirectorConfig
 from choreocam.director.shots import FRAMING, MOVES, SHOT_SIZES, wrap_degrees
 
 __all__ = [
-    "MAX_AZIMUTH", "MovePlan", "allowed_azimuths", "choose_azimuth", "choose_move", "choose_size", "face_azimuth",
-    "face_view", "plan_cuts", "shot_bars",
+    "HIGH_ANGLE", "LOW_ANGLE", "MAX_AZIMUTH", "MovePlan", "allowed_azimuths", "choose_azimuth", "choose_move",
+    "choose_size", "choose_style", "face_azimuth", "face_view", "plan_cuts", "shot_bars",
 ]
 
 _BEAT_COST = 0.6
@@ -76,6 +76,9 @@ _SIZE_MOVES: dict[str, tuple[str, ...]] = {
 }
 #: Largest dolly ratio per size: a long shot never starts so wide that the dancer is a speck.
 _MAX_DOLLY: dict[str, float] = {"long": 1.2, "full": 1.4, "medium": 1.5, "closeup": 1.5, "face": 1.4}
+#: Elevation ranges (degrees, positive looks down) of a low angle (the camera below, looking up) and a high one.
+LOW_ANGLE = (-20.0, -6.0)
+HIGH_ANGLE = (25.0, 40.0)
 
 
 def shot_bars(target_bars: float, *, spread: float, choices: tuple[float, ...], long_bonus: float = 0.0
@@ -259,12 +262,48 @@ def choose_size(previous: str | None, energy: float, *, at_phrase: bool, config:
 
 @dataclass(frozen=True)
 class MovePlan:
-    """A move's parameters: ``yaw_delta`` (orbit, degrees), ``elevation_end`` (crane), ``dolly_ratio``."""
+    """A move's parameters: ``yaw_delta`` (orbit, degrees), ``elevation_end`` (crane), ``dolly_ratio``,
+    ``fov_end`` (zooms and dolly-zooms: the view angle at the shot's end)."""
 
     move: str
     yaw_delta: float = 0.0
     elevation_end: float | None = None
     dolly_ratio: float = 1.0
+    fov_end: float | None = None
+
+
+def choose_style(size: str, fov: int, *, config: DirectorConfig, rng: np.random.Generator
+                 ) -> tuple[tuple[float, float] | None, tuple[float, float] | None, MovePlan | None]:
+    """A shot's choices beyond the classical director's, each drawn only when its probability is positive (so
+    the classical style's random stream is unchanged).
+
+    Returns:
+        ``(elevation, roll, zoom)``: the elevation range of a low or high angle (None: the size's own range);
+        the roll ``(start, end)`` in degrees of a Dutch angle (None: level; a third of them roll through level to
+        the other side, the rest hold); a zoom or dolly-zoom :class:`MovePlan` (None: :func:`choose_move` decides).
+    """
+    elevation = None
+    if config.low_angle_probability + config.high_angle_probability > 0:
+        r = rng.random()
+        if r < config.low_angle_probability:
+            elevation = LOW_ANGLE
+        elif r < config.low_angle_probability + config.high_angle_probability:
+            elevation = HIGH_ANGLE if size not in ("closeup", "face") else (12.0, 25.0)
+    roll = None
+    if config.dutch_probability > 0 and rng.random() < config.dutch_probability:
+        start = float((1 if rng.random() < 0.5 else -1) * rng.uniform(*config.dutch_degrees))
+        roll = (start, -start if rng.random() < 1 / 3 else start)
+    plan = None
+    if config.zoom_probability + config.dolly_zoom_probability > 0:
+        r = rng.random()
+        ratio = float(rng.uniform(1.25, 1.6))
+        wider = rng.random() < 0.5
+        end = float(np.clip(fov * ratio if wider else fov / ratio, 8.0, 70.0))
+        if r < config.zoom_probability:
+            plan = MovePlan("zoom_out" if wider else "zoom_in", fov_end=end)
+        elif r < config.zoom_probability + config.dolly_zoom_probability:
+            plan = MovePlan("dolly_zoom", fov_end=end)
+    return elevation, roll, plan
 
 
 def choose_move(size: str, energy: float, elevation: float, *, config: DirectorConfig, rng: np.random.Generator,

@@ -32,6 +32,7 @@ both profiles have (``cut_on`` only when both were measured with music).
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -53,13 +54,17 @@ __all__ = [
     "PROFILE_VERSION",
     "SCALAR_SCALES",
     "SHOT_SECONDS_BINS",
+    "STYLES",
     "CUT_TOLERANCE",
     "CameraProfile",
+    "bundled_style_path",
     "camera_profile",
+    "load_style",
     "pool_profiles",
     "profile_distance",
     "profile_from_json",
     "profile_table",
+    "style_config",
 ]
 
 PROFILE_FORMAT = "choreocam.camera-profile"
@@ -98,6 +103,7 @@ class CameraProfile:
         sums: scalar name → frame-weighted sum (the scalar is ``sums[k] / frames``; ``zooms`` is a shot count).
         frames: frames measured.
         sources: what was measured (file names), pooled ones listed together.
+        shots: one camera's shots (``start_s``, ``end_s``, ``size``, ``move``); empty for a pooled profile.
     """
 
     seconds: float
@@ -107,6 +113,7 @@ class CameraProfile:
     counts: dict[str, dict[str, float]]
     sums: dict[str, float]
     sources: list[str] = field(default_factory=list)
+    shots: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def shots_per_minute(self) -> float:
@@ -131,6 +138,7 @@ class CameraProfile:
         return {"format": PROFILE_FORMAT, "version": PROFILE_VERSION, "sources": self.sources,
                 "seconds": round(self.seconds, 4), "n_shots": self.n_shots, "n_cuts": self.n_cuts,
                 "frames": self.frames, "counts": self.counts, "sums": {k: round(v, 6) for k, v in self.sums.items()},
+                "shots": self.shots,
                 "summary": {**{k: round(self.scalar(k), 4) for k in SCALAR_SCALES},
                             **{k: {b: round(x, 4) for b, x in (self.distribution(k) or {}).items()}
                                for k in HISTOGRAMS}}}
@@ -152,7 +160,8 @@ def profile_from_json(doc: Any, *, source: str = "profile") -> CameraProfile:
         counts = {k: {b: float(v) for b, v in doc["counts"][k].items()} for k in doc["counts"]}
         sums = {k: float(v) for k, v in doc["sums"].items()}
         prof = CameraProfile(seconds=float(doc["seconds"]), n_shots=int(doc["n_shots"]), n_cuts=int(doc["n_cuts"]),
-                             frames=int(doc["frames"]), counts=counts, sums=sums, sources=list(doc.get("sources", [])))
+                             frames=int(doc["frames"]), counts=counts, sums=sums, sources=list(doc.get("sources", [])),
+                             shots=[dict(s) for s in doc.get("shots", [])])
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ConfigError(f"{source}: malformed camera profile ({type(exc).__name__}: {exc})") from None
     for k, labels in HISTOGRAMS.items():
@@ -261,8 +270,10 @@ def camera_profile(track: CameraTrack, joints: np.ndarray, cuts: Sequence[int] |
         counts["cut_on"] = _cut_timing(cut_frames, beats, phrase_frames)
     sums = {"zooms": float(zooms), "dancer_missing": float((~vis.any(axis=1)).sum()),
             "head_on_screen": float(vis[:, head].sum()), "hands_on_screen": float(vis[:, hands].any(axis=1).sum())}
+    listed = [{"start_s": round(int(a) / fps, 4), "end_s": round(int(b) / fps, 4), "size": s.size, "move": m}
+              for a, b, s, m in zip(starts, ends, shots, moves, strict=True)]
     return CameraProfile(seconds=n / fps, n_shots=len(shots), n_cuts=int(cut_frames.size), frames=n, counts=counts,
-                         sums=sums, sources=[source])
+                         sums=sums, sources=[source], shots=listed)
 
 
 def _cut_timing(cuts: np.ndarray, beats: Any, phrase_frames: Sequence[int] | None) -> dict[str, float]:
@@ -327,3 +338,68 @@ def profile_table(profile: CameraProfile) -> str:
             continue
         lines.append(f"| {k} | " + ", ".join(f"{lab} {100 * v:.0f} %" for lab, v in dist.items()) + " |")
     return "\n".join(lines)
+
+
+def style_config(profile: CameraProfile, *, seed: int = 0, base: Any = None) -> Any:
+    """The director's knobs (a :class:`~choreocam.director.config.DirectorConfig`) that film in a profile's style.
+
+    The mapping: mean shot length = 60 / shots per minute (1–12 s); the size mix = the profile's size fractions
+    (+0.02 each); Dutch probability = the fraction of frames rolled 10° or more, its range (8, 22)° or (10, 30)° when
+    strong rolls dominate; low / high angle probabilities = the vertical fractions; zoom probability = zoomed shots
+    per shot, dolly-zoom probability = the dolly-zoom share of the moves; motion intensity = 1 − the static share.
+    Everything else is ``base``'s (default: the classical director's).
+    """
+    import dataclasses
+
+    from choreocam.director.config import DirectorConfig
+
+    cfg = base if base is not None else DirectorConfig(seed=seed)
+    mean = float(np.clip(60.0 / profile.shots_per_minute if profile.shots_per_minute > 0 else 4.0, 1.0, 12.0))
+    size = profile.distribution("size") or {k: 1.0 for k in SHOT_SIZES}
+    roll = profile.distribution("roll") or {"level": 1.0, "slight": 0.0, "dutch": 0.0, "strong": 0.0}
+    vert = profile.distribution("vertical") or {"low": 0.0, "eye": 1.0, "high": 0.0}
+    moves = profile.distribution("move") or {"static": 1.0}
+    zoom = float(np.clip(profile.sums.get("zooms", 0.0) / max(profile.n_shots, 1), 0.0, 0.9))
+    dolly_zoom = float(min(moves.get("dolly_zoom", 0.0), 0.9 - zoom))
+    dutch = float(np.clip(roll["dutch"] + roll["strong"], 0.0, 1.0))
+    return dataclasses.replace(
+        cfg, seed=int(seed), mean_shot_seconds=mean, min_shot_seconds=min(cfg.min_shot_seconds, 0.5 * mean),
+        max_shot_seconds=max(cfg.max_shot_seconds, 2.0 * mean),
+        size_mix=tuple(float(size[k]) + 0.02 for k in SHOT_SIZES), dutch_probability=dutch,
+        dutch_degrees=(10.0, 30.0) if roll["strong"] > roll["dutch"] else (8.0, 22.0),
+        low_angle_probability=float(vert["low"]), high_angle_probability=float(min(vert["high"], 1.0 - vert["low"])),
+        zoom_probability=zoom, dolly_zoom_probability=max(dolly_zoom, 0.0),
+        motion_intensity=float(np.clip(1.0 - moves.get("static", 0.0), 0.1, 1.0)))
+
+
+#: Styles by name: ``classic`` (the classical director's own knobs) and ``animator`` (shipped, pooled profile).
+STYLES = ("classic", "animator")
+
+
+def bundled_style_path(name: str = "animator") -> Any:
+    """The shipped style profile ``name`` (``styles/<name>.json`` in this package)."""
+    from importlib import resources
+    from pathlib import Path
+
+    return Path(str(resources.files("choreocam.director") / "styles" / f"{name}.json"))
+
+
+def load_style(style: Any) -> CameraProfile | None:
+    """``--style``: ``"classic"`` → None (the classical director), ``"animator"`` → the shipped animator profile,
+    else the path of a profile JSON (``camera profile -o`` / ``camera pool -o``).
+
+    Raises:
+        UsageError: a path that is not a file. ConfigError: not a camera profile of this version, not JSON.
+    """
+    from pathlib import Path
+
+    from choreocam.core.paths import require_file
+
+    if style == "classic":
+        return None
+    path = bundled_style_path(style) if style in STYLES else require_file(Path(style), what="style profile")
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not a JSON camera profile ({exc})") from None
+    return profile_from_json(doc, source=str(path))

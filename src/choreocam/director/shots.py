@@ -55,7 +55,8 @@ Move = Literal["static", "dolly_in", "dolly_out", "orbit", "crane", "follow"]
 #: Shot sizes from widest to tightest.
 SHOT_SIZES: tuple[str, ...] = ("long", "full", "medium", "closeup", "face")
 #: Camera moves within a shot.
-MOVES: tuple[str, ...] = ("static", "dolly_in", "dolly_out", "orbit", "crane", "follow")
+MOVES: tuple[str, ...] = ("static", "dolly_in", "dolly_out", "orbit", "crane", "follow", "zoom_in", "zoom_out",
+                          "dolly_zoom")
 #: Sizes that cut the body: the whole head must stay in the picture with headroom.
 TIGHT_SIZES: tuple[str, ...] = ("medium", "closeup", "face")
 #: Width / height of the picture the camera is composed for (16:9); the DCM frame is its central square.
@@ -127,6 +128,7 @@ class Shot:
         side: −1 / +1 the side of the line of action the camera starts on, 0 neutral (frontal or behind).
         fov: integer vertical view angle in degrees (at the shot start).
         elevation: camera elevation in degrees at the shot start (positive looks down).
+        roll: Dutch angle in degrees at the shot start (0: level).
     """
 
     start_frame: int
@@ -137,6 +139,7 @@ class Shot:
     side: int = 0
     fov: int = 30
     elevation: float = 0.0
+    roll: float = 0.0
 
     @property
     def n_frames(self) -> int:

@@ -33,8 +33,9 @@ def _write(profile: CameraProfile, out: Path | None, force: bool, inputs: list) 
 
 def profile_files(camera: PathLike, motion: PathLike, *, model: PathLike | None = None,
                   music: PathLike | None = None, music_offset: int = 0, out: PathLike | None = None,
-                  force: bool = False) -> tuple[CameraProfile, str]:
-    """Profile a camera VMD filming a dance VMD: ``(profile, text to print)``; writes ``out`` (JSON) when given.
+                  plot: PathLike | None = None, force: bool = False) -> tuple[CameraProfile, str]:
+    """Profile a camera VMD filming a dance VMD: ``(profile, text to print)``; writes ``out`` (JSON) and ``plot``
+    (PNG: the shot timeline and the size, angle, roll and view-angle distributions) when given.
 
     Raises:
         UsageError: missing files, an output that exists (without ``force``) or is an input.
@@ -56,6 +57,11 @@ def profile_files(camera: PathLike, motion: PathLike, *, model: PathLike | None 
         if dst.suffix.lower() != ".json":
             raise UsageError(f"{dst}: -o must end in .json")
         check_output(dst, force=force, inputs=inputs)
+    png = Path(plot) if plot is not None else None
+    if png is not None:
+        if png.suffix.lower() != ".png":
+            raise UsageError(f"{png}: --plot must end in .png")
+        check_output(png, force=force, inputs=inputs)
     cam = read_vmd(cam_path)
     if len(cam.cameras) == 0:
         raise ConfigError(f"{cam_path}: not a camera motion (it has no camera keys)")
@@ -74,7 +80,16 @@ def profile_files(camera: PathLike, motion: PathLike, *, model: PathLike | None 
         beats, phrases = song.beats, song.phrase_frames
     prof = camera_profile(track, joints, cut_starts(cam), fps=30.0, beats=beats, phrase_frames=phrases,
                           source=cam_path.name)
-    return prof, profile_table(prof) + _write(prof, dst, force, inputs)
+    text = profile_table(prof) + _write(prof, dst, force, inputs)
+    if png is not None:
+        from choreocam.director.profile import HISTOGRAMS
+        from choreocam.render.plots import plot_camera_profile
+
+        dists = {cam_path.name: {k: prof.distribution(k) for k in HISTOGRAMS if prof.distribution(k)}}
+        plot_camera_profile(dists, png, shots=[(s["start_s"], s["end_s"], s["size"]) for s in prof.shots],
+                            title=f"{cam_path.name}: {prof.n_shots} shots, {prof.shots_per_minute:.1f} per minute")
+        text += f"\nwrote {png}"
+    return prof, text
 
 
 def read_profile(path: PathLike) -> CameraProfile:

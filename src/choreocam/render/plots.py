@@ -3,6 +3,8 @@
 * :func:`plot_feature_distributions` — per-dimension histograms of a prediction's features against
   the ground truth's (dance kinetic/geometric features, camera kinetic/shot features);
 * :func:`plot_shot_size_histogram` — grouped bars of shot-size fractions (close-up … absent) per set;
+* :func:`plot_camera_profile` — a camera's style: its shot timeline strip (shots coloured by size) above
+  bars of its size, vertical-angle, roll and view-angle distributions (several profiles side by side);
 * :func:`plot_tradeoff` — the quality / diversity / fidelity trade-off of the DanceCamera3D paper's
   Figure 7: one point per run (guidance weight), FID against Dist, FID against DMR, and the metrics
   against the weight.
@@ -27,7 +29,7 @@ import numpy as np
 from choreocam.core.errors import ConfigError, MissingDependencyError
 from choreocam.core.paths import PathLike, atomic_write_bytes
 
-__all__ = ["plot_feature_distributions", "plot_shot_size_histogram", "plot_tradeoff"]
+__all__ = ["plot_camera_profile", "plot_feature_distributions", "plot_shot_size_histogram", "plot_tradeoff"]
 
 _SHOT_SIZES = ("close_up", "medium", "long", "extreme_long", "absent")
 _COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860")
@@ -275,4 +277,70 @@ def plot_tradeoff(
     ax_w.legend(handles[0] + h2[0], handles[1] + h2[1], fontsize=7)
     fig.suptitle(title)
     fig.subplots_adjust(left=0.06, right=0.93, bottom=0.13, top=0.88, wspace=0.35)
+    return _save(fig, path)
+
+
+def plot_camera_profile(
+    distributions: Mapping[str, Mapping[str, Mapping[str, float]]],
+    path: PathLike,
+    *,
+    shots: Sequence[tuple[float, float, str]] = (),
+    sizes: Sequence[str] = ("long", "full", "medium", "closeup", "face"),
+    panels: Sequence[str] = ("size", "vertical", "roll", "fov"),
+    title: str = "Camera style",
+) -> Path:
+    """A camera profile as a picture: the shot timeline strip (``shots``: (start s, end s, size) each, coloured by
+    size) and one bar panel per statistic of ``panels``, one colour per profile.
+
+    Args:
+        distributions: profile label → statistic → bin → fraction (``CameraProfile.distribution``).
+        path: the ``.png`` to write.
+        shots: the shots of one camera (none: no strip).
+        sizes: the size labels, in the strip's colour order.
+        panels: the statistics to draw (a profile without one is left out of that panel).
+        title: the figure title.
+
+    Raises:
+        ConfigError: no profile, a shot of an unknown size or with end <= start, a non-PNG path.
+        MissingDependencyError: matplotlib is not installed.
+    """
+    if not isinstance(distributions, Mapping) or not distributions:
+        raise ConfigError("distributions: expected a non-empty mapping of profile label → statistic → bins")
+    for a, b, size in shots:
+        if size not in sizes or not (np.isfinite(a) and np.isfinite(b) and b > a):
+            raise ConfigError(f"shot ({a}, {b}, {size!r}): expected start < end and a size of {', '.join(sizes)}")
+    rows = 2 if shots else 1
+    fig = _figure(3.2 * len(panels), 2.2 * rows + 0.6)
+    grid = fig.add_gridspec(rows, len(panels), height_ratios=[0.5, 1.0] if shots else [1.0])
+    if shots:
+        ax = fig.add_subplot(grid[0, :])
+        for a, b, size in shots:
+            ax.barh(0, b - a, left=a, height=0.8, color=_COLORS[sizes.index(size) % len(_COLORS)],
+                    edgecolor="white", linewidth=0.5)
+        handles = [ax.bar(0, 0, color=_COLORS[i % len(_COLORS)], label=s) for i, s in enumerate(sizes)]
+        ax.legend(handles=handles, ncols=len(sizes), loc="upper center", bbox_to_anchor=(0.5, -0.35), fontsize=8)
+        ax.set_yticks([])
+        ax.set_xlim(0, max(b for _, b, _ in shots))
+        ax.set_title("shots over time (seconds), coloured by size", fontsize=9)
+    for j, stat in enumerate(panels):
+        ax = fig.add_subplot(grid[rows - 1, j])
+        have = {lab: d[stat] for lab, d in distributions.items() if d.get(stat)}
+        if not have:
+            ax.set_axis_off()
+            continue
+        bins = list(next(iter(have.values())))
+        width = 0.8 / len(have)
+        x = np.arange(len(bins))
+        for i, (lab, dist) in enumerate(have.items()):
+            ax.bar(x + (i - (len(have) - 1) / 2) * width, [dist.get(b_, 0.0) for b_ in bins], width, label=lab,
+                   color=_COLORS[i % len(_COLORS)])
+        ax.set_xticks(x, bins, fontsize=7, rotation=30)
+        ax.set_ylim(0, 1)
+        ax.set_title(stat, fontsize=9)
+        if j == 0:
+            ax.set_ylabel("fraction")
+            if len(have) > 1:
+                ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.16, top=0.86, hspace=0.9, wspace=0.3)
     return _save(fig, path)
