@@ -151,3 +151,25 @@ def _dump_known() -> str:
     from choreocam.formats.vmd_json import vmd_to_json_text
 
     return vmd_to_json_text(parse_vmd(vmd_to_bytes(parse_vmd(known_vmd_bytes()))))
+
+
+def test_a_signal_swallowed_inside_a_c_callback_is_delivered_again():
+    """SIGTERM arriving while numba's compiler runs a ctypes callback is "ignored" there by Python: main's
+    unraisable hook sends it again, so the command still stops (and prints no traceback)."""
+    import signal
+    import time
+    import types
+
+    from choreocam.cli.main import _redeliver_lost_signals, _Terminated
+
+    got = []
+    old = signal.signal(signal.SIGTERM, lambda s, f: got.append(s))
+    try:
+        _redeliver_lost_signals(types.SimpleNamespace(exc_type=_Terminated, exc_value=_Terminated(),
+                                                      exc_traceback=None, err_msg=None, object=None))
+        deadline = time.time() + 2.0
+        while not got and time.time() < deadline:
+            time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert got == [signal.SIGTERM]

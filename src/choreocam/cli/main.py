@@ -792,6 +792,20 @@ def _on_sigterm(signum, frame) -> None:  # noqa: ANN001
     raise _Terminated
 
 
+def _redeliver_lost_signals(hook_args) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
+    """``sys.unraisablehook``: a Ctrl-C or SIGTERM that arrived inside a C callback (numba's compiler calls back
+    into Python) is swallowed there as an "ignored" exception; deliver the signal again a moment later, outside
+    the callback, instead of printing a traceback and running on."""
+    import signal
+    import threading
+
+    if hook_args.exc_type in (_Terminated, KeyboardInterrupt):
+        sig = signal.SIGTERM if hook_args.exc_type is _Terminated else signal.SIGINT
+        threading.Timer(0.01, os.kill, args=(os.getpid(), sig)).start()
+        return
+    sys.__unraisablehook__(hook_args)
+
+
 def _os_error_line(exc: OSError) -> str:
     where = exc.filename if getattr(exc, "filename", None) else None
     why = exc.strerror or str(exc) or type(exc).__name__
@@ -810,8 +824,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
     old_term = None
+    old_unraisable = sys.unraisablehook
     if _in_main_thread():
         old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+        sys.unraisablehook = _redeliver_lost_signals
     try:
         result = app(args=args, prog_name="choreocam", standalone_mode=False)
         if result == 130:  # typer turns Ctrl-C during a command into a silent exit code 130
@@ -847,6 +863,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     finally:
         warnings.showwarning = old_show
+        sys.unraisablehook = old_unraisable
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
 
