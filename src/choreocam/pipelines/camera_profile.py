@@ -24,7 +24,7 @@ from choreocam.director.profile import (
 __all__ = ["distance_files", "pool_files", "profile_files", "read_profile"]
 
 
-def _write(profile: CameraProfile, out: Path | None, force: bool, inputs: list) -> str:
+def _write(profile: CameraProfile, out: Path | None) -> str:
     if out is None:
         return ""
     atomic_write_text(out, json.dumps(profile.to_json(), indent=1, ensure_ascii=False) + "\n")
@@ -80,7 +80,7 @@ def profile_files(camera: PathLike, motion: PathLike, *, model: PathLike | None 
         beats, phrases = song.beats, song.phrase_frames
     prof = camera_profile(track, joints, cut_starts(cam), fps=30.0, beats=beats, phrase_frames=phrases,
                           source=cam_path.name)
-    text = profile_table(prof) + _write(prof, dst, force, inputs)
+    text = profile_table(prof) + _write(prof, dst)
     if png is not None:
         from choreocam.director.profile import HISTOGRAMS
         from choreocam.render.plots import plot_camera_profile
@@ -115,7 +115,7 @@ def pool_files(paths: list[PathLike], out: PathLike, *, force: bool = False) -> 
         raise UsageError(f"{dst}: -o must end in .json")
     check_output(dst, force=force, inputs=paths)
     pooled = pool_profiles([read_profile(p) for p in paths])
-    return profile_table(pooled) + _write(pooled, dst, force, list(paths))
+    return profile_table(pooled) + _write(pooled, dst)
 
 
 def distance_files(a: PathLike, b: PathLike) -> str:

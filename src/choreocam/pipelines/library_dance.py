@@ -64,11 +64,10 @@ def song_beats(y: np.ndarray, sr: float, *, fps: float = 60.0, offset_s: float =
     structure = music_structure(info, y, sr=sr)
     length = len(y) / float(sr)
     duration = float(duration_s) if duration_s is not None else length + offset_s
+    from choreocam.pipelines.film import phrase_energy
+
     bounds = [*np.asarray(structure.phrase_frames).tolist(), info.n_frames]
-    energy = np.asarray(structure.energy, np.float64)
-    means = np.array([energy[a:b].mean() if b > a else 0.0 for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    spread = float(means.max() - means.min()) if means.size else 0.0
-    norm = (means - means.min()) / spread if spread > 1e-6 else np.full_like(means, 0.5)
+    norm = phrase_energy(bounds, np.asarray(structure.energy, np.float64))
     sections = [(a / fps + offset_s, b / fps + offset_s, float(e))
                 for a, b, e in zip(bounds[:-1], bounds[1:], norm, strict=True) if b > a]
     if sections:
