@@ -104,3 +104,11 @@ def test_no_downbeats_is_one_phrase():
                  onset_strength=np.zeros(50, np.float32), fps=FPS)
     assert phrase_boundaries(b).tolist() == [0]
     assert np.all(onset_energy(b) == 0)
+
+
+def test_phrase_energy_known_answer():
+    from choreocam.audio.structure import phrase_energy
+
+    e = np.concatenate([np.full(10, 0.2), np.full(10, 0.6), np.full(5, 1.0)])
+    assert np.allclose(phrase_energy([0, 10, 20, 25], e), [0.0, 0.5, 1.0])
+    assert np.allclose(phrase_energy([0, 10, 20], np.ones(20)), [0.5, 0.5])

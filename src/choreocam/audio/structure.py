@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,7 @@ from choreocam.core.errors import ConfigError
 
 __all__ = [
     "MusicStructure", "frame_loudness_db", "music_structure", "offset_beats", "onset_energy", "phrase_boundaries",
+    "phrase_energy",
 ]
 
 _DB_FLOOR = -80.0  # dB relative to full scale for digital silence
@@ -253,3 +255,12 @@ def offset_beats(beats: BeatInfo, offset: int, *, n_frames: int | None = None) -
         arr.setflags(write=False)
     return BeatInfo(beat_frames=beat_frames, downbeat_frames=downbeat_frames, tempo=beats.tempo,
                     onset_strength=onset, fps=beats.fps)
+
+
+def phrase_energy(bounds: Sequence[int], energy: np.ndarray) -> np.ndarray:
+    """Mean energy of each phrase ``bounds[k] .. bounds[k + 1]`` (frames), min-max normalised to 0..1 over the
+    song (0.5 everywhere when the phrases do not differ)."""
+    e = np.asarray(energy)
+    means = np.array([float(e[a:b].mean()) if b > a else 0.0 for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    lo, hi = float(means.min()), float(means.max())
+    return (means - lo) / (hi - lo) if hi - lo > 1e-6 else np.full_like(means, 0.5)

@@ -46,7 +46,6 @@ __all__ = [
     "check_film_outputs",
     "direct_song",
     "film",
-    "phrase_energy",
     "phrase_sections",
 ]
 
@@ -169,17 +168,10 @@ def analyse_song(song: PathLike, *, offset: int = 0, n_frames: int | None = None
                         beats=moved, energy=_shift(structure.energy, int(offset), n), phrase_frames=phrases)
 
 
-def phrase_energy(bounds: list[int], energy: np.ndarray) -> np.ndarray:
-    """Mean energy of each phrase ``bounds[k] .. bounds[k + 1]`` (frames), min-max normalised to 0..1 over the
-    song (0.5 everywhere when the phrases do not differ)."""
-    means = np.array([float(np.asarray(energy)[a:b].mean()) if b > a else 0.0
-                      for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    lo, hi = float(means.min()), float(means.max())
-    return (means - lo) / (hi - lo) if hi - lo > 1e-6 else np.full_like(means, 0.5)
-
-
 def phrase_sections(song: SongAnalysis) -> list[tuple[float, float, float]]:
     """(start s, end s, energy 0..1) per phrase, from 0 to the timeline's last frame: the dance's sections."""
+    from choreocam.audio.structure import phrase_energy
+
     n = song.n_frames
     bounds = [*song.phrase_frames.tolist(), n]
     energy = phrase_energy(bounds, song.energy)

@@ -64,7 +64,7 @@ def song_beats(y: np.ndarray, sr: float, *, fps: float = 60.0, offset_s: float =
     structure = music_structure(info, y, sr=sr)
     length = len(y) / float(sr)
     duration = float(duration_s) if duration_s is not None else length + offset_s
-    from choreocam.pipelines.film import phrase_energy
+    from choreocam.audio.structure import phrase_energy
 
     bounds = [*np.asarray(structure.phrase_frames).tolist(), info.n_frames]
     norm = phrase_energy(bounds, np.asarray(structure.energy, np.float64))
