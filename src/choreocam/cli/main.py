@@ -522,6 +522,20 @@ def data_dcm_build_cmd(
                              progress=update))
 
 
+@dcm_app.command("assemble")
+def data_dcm_assemble_cmd(
+    pieces: Annotated[list[Path], typer.Argument(help="Piece JSON files ({name, camera, dance(s), music, "
+                                                      "music_offset, category, group}) or piece folders.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for raw/, splits/, folds/, pieces.json.")],
+    force: Annotated[bool, typer.Option("--force", help="Write into a non-empty folder.")] = False,
+) -> None:
+    """Turn your own (dance VMDs, camera VMD, optional song + offset) into DCM's raw layout, an all-train split
+    and leave-one-out folds (pieces without a song train with the music condition dropped)."""
+    from choreocam.pipelines.dcm_assemble import assemble_files
+
+    typer.echo(assemble_files(list(pieces), output, force=force))
+
+
 @data_app.command("synth")
 def data_synth_cmd(
     layout: Annotated[str, typer.Option("--layout", help="dcm, aistpp or choreospectrum.")],

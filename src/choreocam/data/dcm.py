@@ -17,6 +17,12 @@ for the long test mode), counted on the camera (spec §4.5 step 2; a partial tai
 * ``pose`` (L, 180) float32 joint positions (joint-major, right-handed), normalised when given;
 * ``music`` (L, D) float32 features of the piece's audio (not normalised, as in the reference),
   ``D`` = :data:`choreocam.audio.features.FEATURE_DIMS` of the kind; absent with ``music=None``;
+* ``music_available`` (bool): False for a piece listed in its split folder's ``no_music.json`` (a dance
+  and camera without their song, whose audio file is a silent placeholder; see
+  :mod:`choreocam.data.dcm_build`): its ``music`` rows are zeros, and the camera task
+  (:class:`choreocam.training.camera_task.CameraDiffusionTask`) forces the music condition off for it,
+  as condition dropout does; the evaluation (:mod:`choreocam.pipelines.camera_eval`) samples it with the
+  dance-only guidance branch. True everywhere for DCM itself;
 * ``piece`` and ``start`` (int64): which piece and frame the window comes from.
 
 Music features are computed once per piece on its whole audio and sliced per window (the reference
@@ -48,6 +54,7 @@ from choreocam.data.dcm_build import (
     DCM_FPS,
     DCM_SPLITS,
     GT_KEYS,
+    NO_MUSIC_FILE,
     SPLIT_FILES,
     DcmSplits,
     PieceName,
@@ -71,6 +78,7 @@ __all__ = [
     "check_dcm_raw",
     "fit_dcm_normalizers",
     "list_dcm_pieces",
+    "no_music_pieces",
     "piece_music",
     "read_camera_centric",
     "read_dcm_piece",
@@ -257,6 +265,23 @@ def list_dcm_pieces(root: PathLike, split: str) -> list[PieceName]:
     return sorted(out, key=str)
 
 
+def no_music_pieces(root: PathLike, split: str) -> set[str]:
+    """Names of the pieces of a split whose audio is a silent placeholder (its ``no_music.json``; empty if absent).
+
+    Raises:
+        FormatError: the file is not a JSON list of piece names.
+    """
+    p = release_root(root) / _check_split(split) / NO_MUSIC_FILE
+    if not p.exists():
+        return set()
+    doc = _load_json(p)
+    if not isinstance(doc, list) or not all(isinstance(n, str) for n in doc):
+        raise FormatError(f"{p}: expected a list of piece names (like 'J_3') whose music condition is dropped")
+    for n in doc:
+        PieceName.parse(n, where=str(p))
+    return set(doc)
+
+
 @dataclass
 class DcmPiece:
     """One piece of the processed release.
@@ -267,6 +292,7 @@ class DcmPiece:
         camera: the camera (T frames); joints: (F, 60, 3) float64 positions (F ≥ T);
         transforms: (F, 60, 4, 4) global matrices when read with ``transforms=True``, else None.
         mask: (T, 60) bool visibility.
+        has_music: False when the split's ``no_music.json`` lists the piece (its audio is a silent placeholder).
     """
 
     name: PieceName
@@ -278,6 +304,7 @@ class DcmPiece:
     joints: np.ndarray
     mask: np.ndarray
     transforms: np.ndarray | None = None
+    has_music: bool = True
 
 
 def _piece_paths(base: Path, pn: PieceName) -> tuple[Path, Path, Path]:
@@ -304,7 +331,7 @@ def read_dcm_piece(root: PathLike, split: str, name: str | PieceName, *, transfo
     joints = np.ascontiguousarray(tr[:, :, :3, 3])
     return DcmPiece(name=pn, split=split, audio_path=audio, camera_path=cam_path, motion_path=motion_path,
                     camera=camera, joints=joints, mask=visibility_mask(camera, joints),
-                    transforms=tr if transforms else None)
+                    transforms=tr if transforms else None, has_music=str(pn) not in no_music_pieces(root, split))
 
 
 # -- normalisers -----------------------------------------------------------------------------------
@@ -372,6 +399,7 @@ class DcmWindowDataset(torch.utils.data.Dataset):
 
     Attributes:
         pieces: the piece names in order; piece_frames: (P,) camera frames of each;
+        piece_has_music: (P,) bool, False for the pieces of the split's ``no_music.json``;
         window_piece, window_start: (N,) piece index and start frame of every window.
 
     Raises:
@@ -409,6 +437,12 @@ class DcmWindowDataset(torch.utils.data.Dataset):
 
             cache = ArrayCache(cache_dir)
         self.pieces = list_dcm_pieces(self.root, self.split)
+        silent = no_music_pieces(self.root, self.split)
+        unknown = sorted(silent - {str(pn) for pn in self.pieces})
+        if unknown:
+            raise FormatError(f"{self.root / self.split / NO_MUSIC_FILE}: names pieces that are not in the split: "
+                              f"{', '.join(unknown[:5])}")
+        self.piece_has_music = np.asarray([str(pn) not in silent for pn in self.pieces], bool)
         base = self.root / self.split
         cams, poses, masks, music_arrays, frames = [], [], [], [], []
         for pn in self.pieces:
@@ -418,7 +452,11 @@ class DcmWindowDataset(torch.utils.data.Dataset):
             poses.append(arrays["pose"])
             masks.append(arrays["mask"])
             frames.append(t)
-            if music is not None:
+            if music is not None and str(pn) in silent:  # a silent placeholder: never analysed as music
+                from choreocam.audio.features import FEATURE_DIMS  # noqa: PLC0415
+
+                music_arrays.append(np.zeros((t, FEATURE_DIMS[music]), np.float32))
+            elif music is not None:
                 music_arrays.append(_piece_music(base / "Audio" / pn.audio_file, music, t, cache, opts))
         self.piece_frames = np.asarray(frames, np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(self.piece_frames)]).astype(np.int64)
@@ -430,6 +468,7 @@ class DcmWindowDataset(torch.utils.data.Dataset):
         self._mask = torch.from_numpy(cat(masks, 60).astype(np.float32))
         self._music = [torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32)) for m in music_arrays]
         self.window_piece, self.window_start = window_index(self.piece_frames, self.length, self.stride)
+        self._has_music = torch.from_numpy(self.piece_has_music)
         self._frame_start = self.offsets[self.window_piece] + self.window_start
         self.normalizers: DcmNormalizers | None = None
         self.set_normalizers(normalizers)
@@ -477,6 +516,7 @@ class DcmWindowDataset(torch.utils.data.Dataset):
         cam = self._camera[sl]
         out = {"camera": cam, "camera_polar": cam[:, POLAR], "camera_centric": cam[:, CENTRIC],
                "mask": self._mask[sl], "pose": self._pose[sl],
+               "music_available": self._has_music[int(self.window_piece[i])],
                "piece": torch.tensor(int(self.window_piece[i])), "start": torch.tensor(int(self.window_start[i]))}
         if self._music:
             s = int(self.window_start[i])
@@ -494,6 +534,7 @@ class DcmWindowDataset(torch.utils.data.Dataset):
         cam = self._camera[rows]
         out = {"camera": cam, "camera_polar": cam[..., POLAR], "camera_centric": cam[..., CENTRIC],
                "mask": self._mask[rows], "pose": self._pose[rows],
+               "music_available": self._has_music[torch.from_numpy(self.window_piece[idx])],
                "piece": torch.from_numpy(self.window_piece[idx]), "start": torch.from_numpy(self.window_start[idx])}
         if self._music:
             out["music"] = torch.stack([self._music[int(p)][int(s): int(s) + self.length]
@@ -557,7 +598,8 @@ def _piece_music(path: Path, kind: str, n: int, cache: Any, opts: Mapping[str, A
 
 
 def piece_music(piece: DcmPiece, kind: str, *, cache: Any = None, **options: Any) -> np.ndarray:
-    """(T, D) music features of a whole piece at 30 fps, one row per camera frame (what the windows slice).
+    """(T, D) music features of a whole piece at 30 fps, one row per camera frame (what the windows slice);
+    zeros for a piece without music (``piece.has_music`` False).
 
     Args:
         piece: a :func:`read_dcm_piece` result.
@@ -575,6 +617,8 @@ def piece_music(piece: DcmPiece, kind: str, *, cache: Any = None, **options: Any
         raise ConfigError(f"piece_music: unknown music features {kind!r}; expected one of {list(FEATURE_DIMS)}")
     if not piece.audio_path.is_file():
         raise FormatError(f"{piece.audio_path}: audio file is missing")
+    if not piece.has_music:  # a silent placeholder (no_music.json): zeros, never analysed as music
+        return np.zeros((piece.camera.n_frames, FEATURE_DIMS[kind]), np.float32)
     return _piece_music(piece.audio_path, kind, piece.camera.n_frames, cache, options)
 
 

@@ -6,6 +6,13 @@ and the split folder (``music_categories.json``, ``long2short.json``, ``train.js
 ``out_dir/{Train,Validation,Test}/``: ``Audio/``, ``CameraCentric/``,
 ``Simplified_MotionGlobalTransform/`` and ``BoneMask/`` with the reference's file names (§4.2).
 
+choreocam addition (not in DCM): the split folder may hold ``no_music.json``, a list of sequence ids whose
+``a{i}.wav`` is a silent placeholder (a dance and camera without their song, e.g. assembled by
+:func:`choreocam.pipelines.dcm_assemble.assemble_dcm_raw`). The build then writes
+``out_dir/{split}/no_music.json`` (the piece names of that split from those sequences), and the window
+dataset, the camera training task and the evaluation drop the music condition of those pieces
+(:class:`choreocam.data.dcm.DcmWindowDataset`'s ``music_available``).
+
 Per sequence, exactly as the reference (spec sections in brackets):
 
 0. *(external in the reference)* the motion VMD is played on the model
@@ -63,12 +70,14 @@ __all__ = [
     "MIN_PIECE_FRAMES",
     "SPLIT_FILES",
     "DcmBuildReport",
+    "NO_MUSIC_FILE",
     "DcmSplits",
     "PieceName",
     "align_length",
     "build_dcm",
     "camera_centric_arrays",
     "dcm_global_transforms",
+    "missing_standard_bones",
     "random_long2short",
     "raw_sequences",
     "read_dcm_splits",
@@ -82,6 +91,8 @@ DCM_SPLITS = ("Train", "Validation", "Test")
 SPLIT_FILES = {"Train": "train.json", "Validation": "validation.json", "Test": "test.json"}
 #: Music category → the letter that starts its piece names.
 CATEGORY_LETTERS = {"Chinese": "C", "Japanese": "J", "Korean": "K", "English": "E"}
+#: Split-folder file (sequence ids) and release split-folder file (piece names) of the music-less pieces.
+NO_MUSIC_FILE = "no_music.json"
 #: Piece lengths of the reference's cutter: 17 s … 35 s at 30 fps.
 MIN_PIECE_FRAMES, MAX_PIECE_FRAMES = 17 * 30, 35 * 30
 #: Keys of a ``CameraCentric/c*.json`` file, in the reference's order (spec §3.2).
@@ -151,12 +162,15 @@ class DcmSplits:
         long2short: sequence id → list of (start_frame, end_frame) pieces (empty: uncut).
         lists: split folder name (``Train``, ``Validation``, ``Test``) → piece names.
         file_size: ``file_size.json`` content, or None when absent.
+        no_music: ``no_music.json`` content: sequence ids whose audio is a silent placeholder (the music
+            condition is dropped for their pieces); empty when the file is absent (every DCM sequence has music).
     """
 
     music_categories: dict[str, list[int]]
     long2short: dict[int, list[tuple[int, int]]]
     lists: dict[str, list[str]]
     file_size: dict[str, dict[str, int]] | None = None
+    no_music: list[int] = field(default_factory=list)
 
     def category_of(self) -> dict[int, str]:
         """Sequence id → category letter."""
@@ -244,7 +258,17 @@ def read_dcm_splits(splits_dir: PathLike) -> DcmSplits:
             sizes = {k: {str(f): int(n) for f, n in doc[k].items()} for k in want}
         except (TypeError, ValueError):
             raise FormatError(f"{p}: file sizes must be integers") from None
-    return DcmSplits(music, l2s, lists, sizes)
+    no_music: list[int] = []
+    p = d / NO_MUSIC_FILE
+    if p.exists():
+        doc = _load_json(p)
+        if not isinstance(doc, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in doc):
+            raise FormatError(f"{p}: expected a list of sequence ids (integers) whose audio is a silent placeholder")
+        unknown = sorted(set(doc) - set(seen))
+        if unknown:
+            raise FormatError(f"{p}: sequences {unknown} are not in music_categories.json")
+        no_music = sorted(set(doc))
+    return DcmSplits(music, l2s, lists, sizes, no_music)
 
 
 def _dumps(obj: Any) -> str:
@@ -262,6 +286,8 @@ def write_dcm_splits(splits: DcmSplits, splits_dir: PathLike) -> None:
         atomic_write_text(d / fname, json.dumps(splits.lists.get(split, []), indent=1) + "\n")
     if splits.file_size is not None:
         atomic_write_text(d / "file_size.json", json.dumps(splits.file_size, indent=1) + "\n")
+    if splits.no_music:
+        atomic_write_text(d / NO_MUSIC_FILE, json.dumps(sorted(splits.no_music)) + "\n")
 
 
 def raw_sequences(raw_dir: PathLike) -> dict[int, Path]:
@@ -454,6 +480,31 @@ def _init_worker(model: Any) -> None:
     _MODEL = model
 
 
+_STANDARD_BONES: frozenset[str] | None = None
+
+
+def _standard_bones() -> frozenset[str]:
+    """The MMD standard bone names (those of choreocam's mannequin: 全ての親, センター, グルーブ, 腰, 上半身2, 捩 bones, IK...)."""
+    global _STANDARD_BONES
+    if _STANDARD_BONES is None:
+        from choreocam.convert.mannequin import build_mannequin  # noqa: PLC0415
+
+        _STANDARD_BONES = frozenset(build_mannequin().skeleton.names)
+    return _STANDARD_BONES
+
+
+def missing_standard_bones(motion: Any, model: Any) -> dict[str, int]:
+    """Standard MMD bones that ``motion`` keys and ``model`` lacks → their key counts (their motion is lost when
+    the motion is played on that model: e.g. グルーブ carries the vertical bounce of many dances, 上半身2 the chest)."""
+    names = set(model.skeleton.names)
+    std = _standard_bones()
+    out: dict[str, int] = {}
+    for n in motion.bone_names():
+        if n in std and n not in names:
+            out[n] = out.get(n, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
 def _process(job: _Job) -> dict[str, Any]:
     """One raw sequence → its pieces in the release folders. Returns stats and seconds per stage."""
     from choreocam.audio.io import load_audio  # noqa: PLC0415
@@ -480,6 +531,12 @@ def _process(job: _Job) -> dict[str, Any]:
     motion = read_vmd(mvmd)
     if len(motion.bones) == 0:
         raise FormatError(f"{mvmd}: the motion has no bone keys")
+    notes = []
+    lost = missing_standard_bones(motion, _MODEL)
+    if lost:
+        notes.append(f"{mvmd}: keys standard bones the model lacks, whose motion is lost: "
+                     + ", ".join(f"{n} ({k} keys)" for n, k in list(lost.items())[:6])
+                     + "; play it on a model with the full standard bone set (e.g. choreocam model mannequin)")
     camera = read_vmd(cvmd)
     if len(camera.cameras) == 0:
         raise FormatError(f"{cvmd}: the camera file has no camera keys")
@@ -529,7 +586,7 @@ def _process(job: _Job) -> dict[str, Any]:
         lap("write")
         written.append((split, name))
         frames += len(pc["Fov"])
-    return {"seq": i, "written": written, "frames": frames, "aligned": n, "seconds": sec}
+    return {"seq": i, "written": written, "frames": frames, "aligned": n, "seconds": sec, "warnings": notes}
 
 
 def _resolve_model(model: Any) -> Any:
@@ -668,12 +725,25 @@ def build_dcm(
         for split, name in res["written"]:
             pieces[split].append(name)
         frames += res["frames"]
+        for w in res.get("warnings", []):
+            report.warnings.append(w)
+            warnings.warn(w, stacklevel=2)
         for k, v in res["seconds"].items():
             report.seconds[k] = report.seconds.get(k, 0.0) + v
     report.pieces = {s: sorted(v) for s, v in pieces.items()}
+    silent = set(splits.no_music)
+    for split, names in report.pieces.items():
+        path = out / split / NO_MUSIC_FILE
+        flagged = [n for n in names if PieceName.parse(n).seq in silent]
+        if flagged:
+            atomic_write_text(path, json.dumps(flagged, indent=1) + "\n")
+        elif path.is_file():  # a stale list of an earlier build into the same folder (force)
+            path.unlink()
     report.counts = {"sequences": len(raw), "pieces_written": sum(len(v) for v in pieces.values()),
                      "pieces_unlisted": skipped, "listed_pieces_missing": len(missing),
                      **{f"pieces_{s.lower()}": len(v) for s, v in pieces.items()},
-                     "frames": frames, "minutes": round(frames / DCM_FPS / 60.0, 3), "workers": n_workers}
+                     "frames": frames, "minutes": round(frames / DCM_FPS / 60.0, 3), "workers": n_workers,
+                     "pieces_without_music": sum(PieceName.parse(n).seq in silent
+                                                 for v in pieces.values() for n in v)}
     report.seconds["total"] = time.perf_counter() - t0
     return report

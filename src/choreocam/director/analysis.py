@@ -78,7 +78,9 @@ def cut_starts(motion: VmdMotion) -> np.ndarray:
     return camera_cuts(motion.cameras) + 1
 
 
-def _frame_sizes(track: CameraTrack, body: Body, n: int) -> np.ndarray:
+def frame_sizes(track: CameraTrack, body: Body, n: int) -> np.ndarray:
+    """(n,) int64 index into SHOT_SIZES of each frame's shot size, from the dancer's projected height (module
+    docstring)."""
     eye = np.asarray(track.pose.eye, dtype=np.float64)[:n]
     y = np.asarray(track.pose.y_axis, dtype=np.float64)[:n]
     z = np.asarray(track.pose.z_axis, dtype=np.float64)[:n]
@@ -163,7 +165,7 @@ def classify_shots(
     starts = np.unique(np.concatenate([[0], np.asarray(cuts, dtype=np.int64)]))
     starts = starts[(starts >= 0) & (starts < n)]
     ends = np.concatenate([starts[1:], [n]])
-    sizes = _frame_sizes(track, body, n)
+    sizes = frame_sizes(track, body, n)
     eye = np.asarray(track.pose.eye, dtype=np.float64)[:n]
     heading = line_of_action(body, fps=fps)
     az, side = camera_sides(eye[starts], body, starts, heading, neutral_degrees=neutral_degrees)
@@ -263,8 +265,8 @@ def shot_statistics(
         "max_shot_seconds": float(lengths.max()),
         "shot_size_histogram": {k: sum(s.size == k for s in shots) for k in SHOT_SIZES},
         "shot_size_fraction": {k: frames_by_size[k] / max(n_frames, 1) for k in SHOT_SIZES},
-        "move_histogram": {k: sum(s.move == k for s in shots) for k in (*MOVES, "unknown")
-                           if k != "unknown" or any(s.move == "unknown" for s in shots)},
+        "move_histogram": {k: sum(s.move == k for s in shots) for k in (*MOVES, "kept", "unknown")
+                           if k not in ("kept", "unknown") or any(s.move == k for s in shots)},
         "cut_frames": cuts,
         "cut_times": [c / fps for c in cuts],
         "mean_fov": float(np.mean([s.fov for s in shots])),

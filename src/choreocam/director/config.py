@@ -42,7 +42,10 @@ class DirectorConfig:
         low_angle_probability, high_angle_probability: chance that a shot looks up at the dancer from below
             (elevation −20..−6°) or down from above (25..40°) instead of its size's own range.
         zoom_probability: chance that a shot's move is an in-shot zoom (in or out by a factor 1.25–1.6 of the
-            view angle, the camera holding); dolly_zoom_probability: a dolly-zoom (Vertigo) instead.
+            view angle, the camera holding); dolly_zoom_probability: a dolly-zoom (Vertigo) instead;
+            orbit_crane_probability, push_in_probability, whip_probability: an orbit with crane, a push-in on the
+            beats, a whip into the cut (:func:`choreocam.director.plan.choose_special`). These five add up to at
+            most 1.
         seed: seed of the numpy Generator behind every choice; the same seed gives the same camera.
     """
 
@@ -66,6 +69,9 @@ class DirectorConfig:
     high_angle_probability: float = 0.0
     zoom_probability: float = 0.0
     dolly_zoom_probability: float = 0.0
+    orbit_crane_probability: float = 0.0
+    push_in_probability: float = 0.0
+    whip_probability: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -94,13 +100,15 @@ class DirectorConfig:
         number("neutral_probability", 0.0, 1.0)
         number("margin", 0.3, 1.0)
         number("key_tolerance", 0.0, 0.1, lo_open=True)
-        for name in ("dutch_probability", "low_angle_probability", "high_angle_probability", "zoom_probability",
-                     "dolly_zoom_probability"):
+        specials = ("zoom_probability", "dolly_zoom_probability", "orbit_crane_probability", "push_in_probability",
+                    "whip_probability")
+        for name in ("dutch_probability", "low_angle_probability", "high_angle_probability", *specials):
             number(name, 0.0, 1.0)
         if self.low_angle_probability + self.high_angle_probability > 1.0:
             raise ConfigError("DirectorConfig.low_angle_probability + high_angle_probability must be at most 1")
-        if self.zoom_probability + self.dolly_zoom_probability > 1.0:
-            raise ConfigError("DirectorConfig.zoom_probability + dolly_zoom_probability must be at most 1")
+        if sum(getattr(self, name) for name in specials) > 1.0:
+            raise ConfigError("DirectorConfig: zoom, dolly_zoom, orbit_crane, push_in and whip probabilities must add "
+                              "up to at most 1")
         dd = self.dutch_degrees
         if (not isinstance(dd, tuple) or len(dd) != 2 or not all(isinstance(v, numbers.Real) for v in dd)
                 or not 0.0 < dd[0] <= dd[1] <= 45.0):

@@ -196,6 +196,8 @@ def solve_shot(
     thirds_sign: float, fps: float, margin: float, yaw_delta: float = 0.0, elevation_end: float | None = None,
     dolly_ratio: float = 1.0, smoothing_scale: float = 1.0, head_margin: float | None = None,
     roll: float = 0.0, roll_end: float | None = None, fov_end: float | None = None,
+    whip_degrees: float = 0.0, whip_frames: int = 8, push_in: float = 0.0, beat_frames: np.ndarray | None = None,
+    aim: str | None = None,
 ) -> ShotCamera:
     """Solve the camera of one shot over frames ``start .. end − 1`` (module docstring).
 
@@ -221,6 +223,15 @@ def solve_shot(
             (default :data:`HEAD_MARGIN`; never less than ``margin``).
         roll, roll_end: Dutch angle in degrees at the start, and at the end (a rolling Dutch; default: held).
         fov_end: the view angle at the end of a zoom or dolly-zoom (default: ``fov`` throughout).
+            ``orbit_crane`` eases the yaw by ``yaw_delta`` and the elevation to ``elevation_end`` together.
+        whip_degrees, whip_frames: a ``whip`` follows the dancer and, in the shot's last ``whip_frames`` frames,
+            swings around the dancer by ``whip_degrees`` with an accelerating ease (a whip into the cut; the dancer
+            stays framed throughout).
+        push_in, beat_frames: a ``push_in`` follows the dancer and steps in on every beat of ``beat_frames``
+            (frames of the timeline) inside the shot: the distance shrinks by the fraction ``push_in`` per beat,
+            each step eased over a sixth of a second, ending on the size's own distance.
+        aim: a joint name of ``body``: the camera aims at its horizontal position instead of the size's own
+            centre (the containment rules still hold).
     """
     fr = FRAMING[size]
     n = end - start
@@ -230,7 +241,11 @@ def solve_shot(
     extent = np.maximum(top - bottom, 0.12 * body.height)
     extent_nom = float(np.percentile(extent, 75))
     xz = body.core_xz()[sl]
-    if size == "face":
+    if aim is not None:
+        if aim not in body.index:
+            raise ConfigError(f"aim joint {aim!r} is not a joint of the dancer")
+        xz = body.joint(aim)[sl][:, [0, 2]]
+    elif size == "face":
         xz = body.head_centre[sl][:, [0, 2]]
     elif size == "closeup":
         xz = 0.5 * (body.head_centre[sl][:, [0, 2]] + body.joint("首")[sl][:, [0, 2]])
@@ -262,14 +277,26 @@ def solve_shot(
         d_nom = extent_nom / (2.0 * fr.fill * float(t.min()))  # a zoom's tightest moment frames the size
         d_nom_t = np.full(n, d_nom)
     roll_t = roll + ((roll_end - roll) * ease if roll_end is not None else 0.0) * np.ones(n)
-    yaw_t = yaw + (yaw_delta * ease if move == "orbit" else 0.0)
-    e_end = elevation if elevation_end is None or move != "crane" else elevation_end
+    yaw_t = yaw + (yaw_delta * ease if move in ("orbit", "orbit_crane") else 0.0)
+    if move == "whip" and whip_degrees:
+        k = min(max(int(whip_frames), 2), n)
+        swing = np.zeros(n)
+        swing[n - k:] = (np.arange(1, k + 1) / k) ** 3  # accelerating into the cut
+        yaw_t = yaw + whip_degrees * swing
+    e_end = elevation if elevation_end is None or move not in ("crane", "orbit_crane") else elevation_end
     pitch_t = elevation + (e_end - elevation) * ease
     shape = np.ones(n)
     if move == "dolly_in":
         shape = 1.0 + (dolly_ratio - 1.0) * (1.0 - ease)
     elif move == "dolly_out":
         shape = 1.0 + (dolly_ratio - 1.0) * ease
+    elif move == "push_in" and push_in > 0 and beat_frames is not None:
+        inside = np.asarray(beat_frames, np.int64)
+        inside = inside[(inside > start) & (inside < end)] - start
+        ramp = max(2, int(round(fps / 6.0)))
+        u = np.clip((np.arange(n)[None, :] - inside[:, None]) / ramp, 0.0, 1.0)
+        steps = (u * u * (3.0 - 2.0 * u)).sum(axis=0)  # 0 before the first beat, one more after each
+        shape = (1.0 - push_in) ** (steps - float(inside.size))
     x, y, z, _ = camera_axes(np.broadcast_to(yaw_t, (n,)), np.broadcast_to(pitch_t, (n,)))
     if np.any(roll_t != 0.0):
         x, y = rolled_axes(x, y, roll_t)
@@ -290,7 +317,10 @@ def solve_shot(
         dist = np.full(n, max(d_nom, float(req.max()), d_min))
     else:
         guard = maximum_filter1d(req, size=2 * half + 1, mode="nearest") if half else req
-        dist = smooth(np.maximum.reduce([d_nom_t * shape, guard, np.full(n, d_min)]), width)
+        if move == "push_in":  # the beat steps stay sharp; the guard is smoothed alone (still >= req)
+            dist = np.maximum(smooth(np.maximum(guard, d_min), width), d_nom_t * shape)
+        else:
+            dist = smooth(np.maximum.reduce([d_nom_t * shape, guard, np.full(n, d_min)]), width)
     aim = centre_s - (dist * t)[:, None] * (u * x + v * y)
     eye = aim - dist[:, None] * z
     channels = mmd_channels(aim, np.broadcast_to(yaw_t, (n,)), np.broadcast_to(pitch_t, (n,)), dist, fov_t,

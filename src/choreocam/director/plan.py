@@ -43,8 +43,9 @@ from choreocam.director.config import DirectorConfig
 from choreocam.director.shots import FRAMING, MOVES, SHOT_SIZES, wrap_degrees
 
 __all__ = [
-    "HIGH_ANGLE", "LOW_ANGLE", "MAX_AZIMUTH", "MovePlan", "allowed_azimuths", "choose_azimuth", "choose_move",
-    "choose_size", "choose_style", "face_azimuth", "face_view", "plan_cuts", "shot_bars",
+    "HIGH_ANGLE", "LOW_ANGLE", "MAX_AZIMUTH", "WHIP_FRAMES", "MovePlan", "allowed_azimuths", "choose_azimuth",
+    "choose_move", "choose_size", "choose_special", "choose_style", "face_azimuth", "face_view", "plan_cuts",
+    "shot_bars",
 ]
 
 _BEAT_COST = 0.6
@@ -58,6 +59,7 @@ _PHRASE_SHOT_WEIGHT = 0.15  # × (1 − 2 energy)+: extra weight of a phrase-lon
 _FACE_FULL, _FACE_NONE = 60.0, 100.0  # face_view: full within 60 degrees, nothing beyond 100
 _FACE_PULL = 0.1  # face_azimuth: a score point is worth 900 degrees of moving away from the drawn azimuth
 _BALANCE = 4.0  # moves above their fair share of the shots so far are drawn exp(−4 · excess) as often
+_REPEAT_WEIGHT = 0.2  # plan_cuts: a length drawn for the last two shots is drawn this much less for the third
 _CAP_FROM = 5  # the max_move_share cap applies from the fifth shot on
 #: Shot lengths an editor counts, in bars (the last is a phrase of ``bars_per_phrase`` bars).
 SHOT_BARS = (1, 2, 3, 4)
@@ -203,6 +205,7 @@ def plan_cuts(
     choices = (*SHOT_BARS, phrase_bars)
     starts = [0]
     pos = 0
+    drawn: list[int] = []
     while True:
         ahead = cand[(cand >= pos + min_len) & (cand - pos <= max_len)]
         if n_frames - pos <= max_len and (ahead.size == 0 or n_frames - pos < min_len + bar_i // 2):
@@ -215,7 +218,13 @@ def plan_cuts(
         target = config.mean_shot_seconds * fps * (1.0 + config.energy_cut_gain * (1.0 - 2.0 * e_next))
         p = shot_bars(target / bar, spread=config.shot_length_spread, choices=choices,
                       long_bonus=_PHRASE_SHOT_WEIGHT * max(0.0, 1.0 - 2.0 * e_next))
-        length = float(choices[int(rng.choice(len(choices), p=p))]) * bar
+        if len(drawn) >= 2 and drawn[-1] == drawn[-2]:  # variety: no third shot of the same length in a row
+            p = p.copy()
+            p[drawn[-1]] *= _REPEAT_WEIGHT
+            p = p / p.sum()
+        pick = int(rng.choice(len(choices), p=p))
+        drawn.append(pick)
+        length = float(choices[pick]) * bar
         offbeat = rng.random() < _OFFBEAT_PROBABILITY * e_next
         if offbeat:
             length += 0.5 * bar  # a cut on the third beat: plain beats cost no more than downbeats
@@ -262,25 +271,27 @@ def choose_size(previous: str | None, energy: float, *, at_phrase: bool, config:
 
 @dataclass(frozen=True)
 class MovePlan:
-    """A move's parameters: ``yaw_delta`` (orbit, degrees), ``elevation_end`` (crane), ``dolly_ratio``,
-    ``fov_end`` (zooms and dolly-zooms: the view angle at the shot's end)."""
+    """A move's parameters: ``yaw_delta`` (orbit, orbit_crane: degrees), ``elevation_end`` (crane, orbit_crane),
+    ``dolly_ratio``, ``fov_end`` (zooms and dolly-zooms: the view angle at the shot's end), ``push_in`` (fraction
+    closer per beat), ``whip_degrees`` (the swing into the cut)."""
 
     move: str
     yaw_delta: float = 0.0
     elevation_end: float | None = None
     dolly_ratio: float = 1.0
     fov_end: float | None = None
+    push_in: float = 0.0
+    whip_degrees: float = 0.0
 
 
-def choose_style(size: str, fov: int, *, config: DirectorConfig, rng: np.random.Generator
-                 ) -> tuple[tuple[float, float] | None, tuple[float, float] | None, MovePlan | None]:
-    """A shot's choices beyond the classical director's, each drawn only when its probability is positive (so
-    the classical style's random stream is unchanged).
+def choose_style(size: str, fov: int, *, config: DirectorConfig, rng: np.random.Generator,
+                 previous_roll: float = 0.0) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """A shot's angle and roll beyond the classical director's, each drawn only when its probability is positive.
 
     Returns:
-        ``(elevation, roll, zoom)``: the elevation range of a low or high angle (None: the size's own range);
-        the roll ``(start, end)`` in degrees of a Dutch angle (None: level; a third of them roll through level to
-        the other side, the rest hold); a zoom or dolly-zoom :class:`MovePlan` (None: :func:`choose_move` decides).
+        ``(elevation, roll)``: the elevation range of a low or high angle (None: the size's own range); the roll
+        ``(start, end)`` in degrees of a Dutch angle (None: level; a third of them roll through level to the other
+        side, the rest hold). Variety: a Dutch shot right after a Dutch shot leans the other way.
     """
     elevation = None
     if config.low_angle_probability + config.high_angle_probability > 0:
@@ -291,19 +302,57 @@ def choose_style(size: str, fov: int, *, config: DirectorConfig, rng: np.random.
             elevation = HIGH_ANGLE if size not in ("closeup", "face") else (12.0, 25.0)
     roll = None
     if config.dutch_probability > 0 and rng.random() < config.dutch_probability:
-        start = float((1 if rng.random() < 0.5 else -1) * rng.uniform(*config.dutch_degrees))
+        sign = 1 if rng.random() < 0.5 else -1
+        if previous_roll:
+            sign = -1 if previous_roll > 0 else 1
+        start = float(sign * rng.uniform(*config.dutch_degrees))
         roll = (start, -start if rng.random() < 1 / 3 else start)
-    plan = None
-    if config.zoom_probability + config.dolly_zoom_probability > 0:
-        r = rng.random()
+    return elevation, roll
+
+
+#: Frames of a whip's swing at the end of its shot (0.27 s at 30 fps).
+WHIP_FRAMES = 8
+
+
+def choose_special(size: str, fov: int, elevation: float, energy: float, *, config: DirectorConfig,
+                   rng: np.random.Generator, exclude: Collection[str] = ()) -> MovePlan | None:
+    """A move beyond the classical director's, drawn with the configured probabilities (none drawn when they are 0):
+    an in-shot zoom (in or out by 1.25–1.6 × the view angle, the camera holding), a dolly-zoom, an orbit with crane
+    (±20–45° around the dancer while rising or sinking 8–18°), a beat-timed push-in (3–7 % closer on every beat,
+    more when loud) or a whip (the shot ends in a ±60–100° swing around the dancer over :data:`WHIP_FRAMES` frames).
+
+    Returns:
+        The :class:`MovePlan`, or None (:func:`choose_move` decides).
+    """
+    weights = {"zoom": config.zoom_probability, "dolly_zoom": config.dolly_zoom_probability,
+               "orbit_crane": config.orbit_crane_probability, "push_in": config.push_in_probability,
+               "whip": config.whip_probability}
+    if sum(weights.values()) <= 0:
+        return None
+    r = rng.random()
+    acc = 0.0
+    pick = None
+    for name, w in weights.items():
+        acc += w
+        if r < acc:
+            pick = name
+            break
+    if pick is None or pick in exclude or (pick == "zoom" and {"zoom_in", "zoom_out"} & set(exclude)):
+        return None
+    if pick in ("zoom", "dolly_zoom"):
         ratio = float(rng.uniform(1.25, 1.6))
         wider = rng.random() < 0.5
         end = float(np.clip(fov * ratio if wider else fov / ratio, 8.0, 70.0))
-        if r < config.zoom_probability:
-            plan = MovePlan("zoom_out" if wider else "zoom_in", fov_end=end)
-        elif r < config.zoom_probability + config.dolly_zoom_probability:
-            plan = MovePlan("dolly_zoom", fov_end=end)
-    return elevation, roll, plan
+        return MovePlan(("zoom_out" if wider else "zoom_in") if pick == "zoom" else "dolly_zoom", fov_end=end)
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    if pick == "orbit_crane":
+        rise = float(rng.uniform(8.0, 18.0)) * (1.0 if rng.random() < 0.5 else -1.0)
+        lo, hi = FRAMING[size].elevation
+        return MovePlan("orbit_crane", yaw_delta=sign * float(rng.uniform(20.0, 45.0)),
+                        elevation_end=float(np.clip(elevation + rise, lo - 8.0, hi + 20.0)))
+    if pick == "push_in":
+        return MovePlan("push_in", push_in=float(0.03 + 0.04 * np.clip(energy, 0.0, 1.0)))
+    return MovePlan("whip", whip_degrees=sign * float(rng.uniform(60.0, 100.0)))
 
 
 def choose_move(size: str, energy: float, elevation: float, *, config: DirectorConfig, rng: np.random.Generator,

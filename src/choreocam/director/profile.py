@@ -42,7 +42,7 @@ import numpy as np
 
 from choreocam.convert.mmd_playback import CameraTrack
 from choreocam.core.errors import ConfigError
-from choreocam.director.analysis import _frame_sizes, _pose_slice, classify_shots
+from choreocam.director.analysis import _pose_slice, classify_shots, frame_sizes
 from choreocam.director.framing import camera_sides, line_of_action
 from choreocam.director.shots import SHOT_SIZES, resolve_body
 from choreocam.geometry.camera import joint_visibility
@@ -251,7 +251,7 @@ def camera_profile(track: CameraTrack, joints: np.ndarray, cuts: Sequence[int] |
     heading = line_of_action(body, fps=fps)[:n]
     az, _ = camera_sides(eye, body, np.arange(n), heading, neutral_degrees=15.0)
     facing = np.where(np.abs(az) <= 60.0, 0, np.where(np.abs(az) >= 120.0, 2, 1))
-    sizes = _frame_sizes(track, body, n)
+    sizes = frame_sizes(track, body, n)
     vis = np.asarray(joint_visibility(np.asarray(joints, np.float64)[:n], _pose_slice(track.pose, n), fov))
     head = body.index["頭"]
     hands = [body.index.get(k) for k in ("左手首", "右手首")]

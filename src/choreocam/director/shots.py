@@ -56,7 +56,7 @@ Move = Literal["static", "dolly_in", "dolly_out", "orbit", "crane", "follow"]
 SHOT_SIZES: tuple[str, ...] = ("long", "full", "medium", "closeup", "face")
 #: Camera moves within a shot.
 MOVES: tuple[str, ...] = ("static", "dolly_in", "dolly_out", "orbit", "crane", "follow", "zoom_in", "zoom_out",
-                          "dolly_zoom")
+                          "dolly_zoom", "orbit_crane", "push_in", "whip")
 #: Sizes that cut the body: the whole head must stay in the picture with headroom.
 TIGHT_SIZES: tuple[str, ...] = ("medium", "closeup", "face")
 #: Width / height of the picture the camera is composed for (16:9); the DCM frame is its central square.

@@ -49,6 +49,7 @@ __all__ = [
     "bezier_ease",
     "bezier_ease_reference",
     "check_first_frame",
+    "split_curves",
     "frame_count",
     "sample_bones",
     "sample_camera",
@@ -141,6 +142,65 @@ def bezier_ease(x: np.ndarray, curves: np.ndarray) -> np.ndarray:
         hi = np.where(below, hi, mid)
     out[need] = _bezier_x(0.5 * (lo + hi), cc[:, 2], cc[:, 3])  # same polynomial with the y coordinates
     return out
+
+
+def _bezier_t(x: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """The Bezier parameter s at which the x polynomial reaches ``x`` (bisection; Bx is monotone)."""
+    lo = np.zeros(np.shape(x))
+    hi = np.ones(np.shape(x))
+    for _ in range(_BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        below = _bezier_x(mid, x1, x2) < x
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return np.where(x <= 0.0, 0.0, np.where(x >= 1.0, 1.0, 0.5 * (lo + hi)))
+
+
+def split_curves(curves: np.ndarray, x_from: np.ndarray | float, x_to: np.ndarray | float) -> np.ndarray:
+    """The MMD curves that ease only the part ``x_from .. x_to`` of a key segment, as a segment of its own.
+
+    A segment eased by ``curves`` and cut at progress ``x_from`` (a new key there) and ``x_to`` keeps its in-betweens
+    when the cut part is eased by the result: the cubic's piece between the parameters that reach ``x_from`` and
+    ``x_to`` (de Casteljau blossoms), rescaled to the unit square and rounded to MMD's 0..127 grid (the only
+    error: under 1/254 of the segment's change). A piece where the curve does not rise (y flat) becomes linear.
+
+    Args:
+        curves: (..., 4) curves ``(x1, x2, y1, y2)`` in 0..127.
+        x_from, x_to: progress in [0, 1] with ``x_from < x_to``, broadcastable against ``curves[..., 0]``.
+
+    Returns:
+        (..., 4) uint8 curves.
+
+    Raises:
+        ValueError: progress outside [0, 1] or not increasing.
+    """
+    c = np.asarray(curves, dtype=np.float64) / 127.0
+    a = np.asarray(x_from, dtype=np.float64)
+    b = np.asarray(x_to, dtype=np.float64)
+    if np.any(a < 0.0) or np.any(b > 1.0) or np.any(a >= b):
+        raise ValueError(f"split_curves needs 0 <= x_from < x_to <= 1, got {a!r} and {b!r}")
+    shape = np.broadcast_shapes(c.shape[:-1], a.shape, b.shape)
+    c = np.broadcast_to(c, (*shape, 4))
+    a, b = np.broadcast_to(a, shape), np.broadcast_to(b, shape)
+    ta, tb = _bezier_t(a, c[..., 0], c[..., 1]), _bezier_t(b, c[..., 0], c[..., 1])
+    points = np.stack([np.zeros((*shape, 2)), c[..., [0, 2]], c[..., [1, 3]], np.ones((*shape, 2))], axis=-2)
+
+    def blossom(u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        p = points
+        for s in (u, v, w):  # one de Casteljau level per argument
+            s = s[..., None, None]
+            p = (1.0 - s) * p[..., :-1, :] + s * p[..., 1:, :]
+        return p[..., 0, :]
+
+    q0, q1, q2, q3 = blossom(ta, ta, ta), blossom(ta, ta, tb), blossom(ta, tb, tb), blossom(tb, tb, tb)
+    span = q3 - q0
+    ok = span > 1e-9
+    safe = np.where(ok, span, 1.0)
+    r1, r2 = (q1 - q0) / safe, (q2 - q0) / safe
+    flat = ~ok.all(axis=-1)
+    out = np.stack([r1[..., 0], r2[..., 0], r1[..., 1], r2[..., 1]], axis=-1)
+    out = np.where(flat[..., None], np.array([20.0, 107.0, 20.0, 107.0]) / 127.0, out)
+    return np.clip(np.rint(out * 127.0), 0, 127).astype(np.uint8)
 
 
 def bezier_ease_reference(x: np.ndarray, curves: np.ndarray) -> np.ndarray:

@@ -9,6 +9,10 @@ result is **not** post-processed (the reference computes its metrics on the unfi
 
 The generator is a function ``generate(joints, music) -> GeneratedCamera`` so that the diffusion
 model (:func:`diffusion_camera_generator`), the baselines and untrained models are scored the same way.
+A piece without its song (``DcmEvalPiece.has_music`` False, from the split's ``no_music.json``) is
+generated with ``generate(joints, music, music_available=False)``: the diffusion model then samples
+with the music guidance weight gw2 = 0, i.e. u + gw1·(p − u), the dance-only branch (its music rows are
+zeros and are never used); the baselines, which have no condition dropout, receive the zero rows.
 """
 
 from __future__ import annotations
@@ -32,11 +36,13 @@ Generator = Callable[[np.ndarray, np.ndarray], Any]
 
 @dataclass(frozen=True, eq=False)
 class DcmEvalPiece:
-    """One test piece: its GT camera (as a :class:`CameraPiece`), the dance joints and the music features."""
+    """One test piece: its GT camera (as a :class:`CameraPiece`), the dance joints and the music features
+    (zeros when ``has_music`` is False: a piece without its song)."""
 
     gt: CameraPiece
     joints: np.ndarray
     music: np.ndarray
+    has_music: bool = True
 
 
 def load_eval_pieces(release_dir: PathLike, *, split: str = "Test", music: str = "fact35",
@@ -63,7 +69,8 @@ def load_eval_pieces(release_dir: PathLike, *, split: str = "Test", music: str =
         joints = np.asarray(piece.joints[:t], np.float64)
         gt = CameraPiece(cam.eye, cam.x_axis, cam.y_axis, cam.z_axis, cam.fov, joints, mask=piece.mask,
                          name=str(pn))
-        out.append(DcmEvalPiece(gt=gt, joints=joints, music=piece_music(piece, music, cache=cache)))
+        out.append(DcmEvalPiece(gt=gt, joints=joints, music=piece_music(piece, music, cache=cache),
+                                has_music=piece.has_music))
     return out
 
 
@@ -92,8 +99,9 @@ def camera_generator(model: Any, normalizers: Any, *, options: Any = None, seed_
     if isinstance(model, CameraDenoiser):
         opts = replace(options or CameraGenerationOptions(), postprocess=postprocess)
 
-        def generate(joints: np.ndarray, music: np.ndarray) -> Any:
-            return generate_camera(model, normalizers, joints, music, options=opts)
+        def generate(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True) -> Any:
+            return generate_camera(model, normalizers, joints, music,
+                                   options=opts if music_available else replace(opts, gw2=0.0))
 
         return generate
     if isinstance(model, CameraLSTM | CameraFactAR):
@@ -101,7 +109,9 @@ def camera_generator(model: Any, normalizers: Any, *, options: Any = None, seed_
 
         seed = 0 if options is None else int(options.seed)
 
-        def generate_baseline(joints: np.ndarray, music: np.ndarray) -> Any:
+        def generate_baseline(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True) -> Any:
+            if not music_available:
+                music = np.zeros_like(music)
             return generate_camera_baseline(model, normalizers, joints, music, seed_camera=seed_camera,
                                             postprocess=postprocess, seed=seed)
 
@@ -125,7 +135,8 @@ def evaluate_camera_model(
     """Generate the camera of every piece and score the set (module docstring).
 
     Args:
-        generate: ``generate(joints (F, 60, 3), music (F, D)) -> GeneratedCamera``.
+        generate: ``generate(joints (F, 60, 3), music (F, D)) -> GeneratedCamera``; for a piece without music
+            it is called with ``music_available=False`` as well (module docstring).
         pieces: :func:`load_eval_pieces`.
         label: the prediction row's label.
         extras: add choreocam's extra camera metrics.
@@ -141,7 +152,8 @@ def evaluate_camera_model(
         raise ConfigError("evaluate_camera_model: no piece to evaluate")
     preds = []
     for i, piece in enumerate(pieces):
-        preds.append(predicted_piece(generate(piece.joints, piece.music), piece))
+        kw = {} if piece.has_music else {"music_available": False}
+        preds.append(predicted_piece(generate(piece.joints, piece.music, **kw), piece))
         if progress is not None:
             progress(i + 1, len(pieces))
     return evaluate_camera(preds, [p.gt for p in pieces], label=label, extras=extras)

@@ -6,7 +6,9 @@ For a batch of :class:`~choreocam.data.dcm.DcmWindowDataset` windows (normalised
 1. t ~ Uniform{0, …, T − 1} per window (T = 1000), ε ~ N(0, I);
    x_t = √ᾱ_t·x₀ + √(1 − ᾱ_t)·ε with the cosine schedule (:meth:`choreocam.diffusion.NoiseSchedule.cosine`);
 2. condition dropout (:func:`choreocam.diffusion.condition_keep_masks`): the dance is dropped with
-   p = 0.25 and the music with p = 0.25, independently per window;
+   p = 0.25 and the music with p = 0.25, independently per window; a window whose batch row has
+   ``music_available`` False (a piece without its song, :class:`~choreocam.data.dcm.DcmWindowDataset`)
+   always has its music dropped, so such pieces train only the dance-only and unconditional branches;
 3. x̂₀ = denoiser(x_t, t, pose, music, keep_pose, keep_music) (x₀ parameterization: the target is x₀);
 4. :class:`~choreocam.training.camera_losses.CameraLoss` (2·rec + 5·vel + 5·acc + 0.0015·body attention).
 
@@ -150,6 +152,19 @@ class CameraDiffusionTask(nn.Module):
             raise ConfigError(f"CameraDiffusionTask: {self.camera_key} must be (B, N, C), got {tuple(x0.shape)}")
         return x0.float(), pose.float(), music.float(), mask
 
+    def keep_masks(self, batch: Mapping[str, Tensor], b: int, device: torch.device) -> dict[str, Tensor]:
+        """(B,) bool masks of the conditions kept: random dropout, and the music always dropped where the
+        batch's ``music_available`` is False (pieces without their song)."""
+        keep = condition_keep_masks(b, {"dance": self.config.dance_drop, "music": self.config.music_drop},
+                                    generator=None, device=device)
+        available = batch.get("music_available") if isinstance(batch, Mapping) else None
+        if available is not None:
+            available = torch.as_tensor(available, device=device).reshape(-1).bool()
+            if available.shape[0] != b:
+                raise ConfigError(f"CameraDiffusionTask: music_available has {available.shape[0]} rows, the batch {b}")
+            keep = {**keep, "music": keep["music"] & available}
+        return keep
+
     def forward(self, batch: Mapping[str, Tensor]) -> LossOutput:
         """The loss of one batch (module docstring); ``metrics["t_mean"]`` is the mean drawn timestep / T."""
         x0, pose, music, mask = self._inputs(batch)
@@ -157,8 +172,7 @@ class CameraDiffusionTask(nn.Module):
         t = torch.randint(0, self.config.num_train_timesteps, (b,))  # CPU: the schedule indexes on the CPU
         noise = torch.randn_like(x0)
         x_t = self.schedule.add_noise(x0, noise, t)
-        keep = condition_keep_masks(b, {"dance": self.config.dance_drop, "music": self.config.music_drop},
-                                    generator=None, device=dev)
+        keep = self.keep_masks(batch, b, dev)
         pred = self.model(x_t, t.to(dev), pose, music, keep["dance"], keep["music"])
         out = self.loss(pred, x0, pose=pose, mask=mask)
         metrics = {**out.metrics, "t_mean": t.float().mean().to(dev) / self.config.num_train_timesteps}
