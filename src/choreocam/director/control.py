@@ -209,8 +209,8 @@ def shots_from_json(doc: Any, *, n_frames: int, source: str = "shots file") -> t
                 raise ConfigError(f"{where}: 'fov' must be a whole number of degrees, got {row['fov']!r}")
             kw["fov"] = int(kw["fov"])
         v = row.get("target")
-        if v is not None and v != "auto":
-            if not isinstance(v, str):
+        if v is not None:
+            if not isinstance(v, str) or not v:
                 raise ConfigError(f"{where}: 'target' must be 'auto' or a joint name, got {v!r}")
             kw["target"] = v
         out.append(ShotSpec(start=a, end=b, **kw))

@@ -235,7 +235,8 @@ def _spec_of(s: int, t: int, size: str, elevation: float, roll: float, roll_end:
              fov: int, azimuth: float, target: str | None) -> ShotSpec:
     m = plan.move
     return ShotSpec(
-        start=s, end=t, size=size, angle=elevation, roll=roll, roll_end=roll if roll_end is None else roll_end,
+        start=s, end=t, size=size, angle=elevation, roll=roll,
+        roll_end=None if roll_end is None or roll_end == roll else roll_end,
         move=m, orbit_degrees=plan.yaw_delta if m in ("orbit", "orbit_crane") else None,
         crane_to=plan.elevation_end if m in ("crane", "orbit_crane") else None,
         dolly_ratio=plan.dolly_ratio if m in ("dolly_in", "dolly_out") else None, fov=fov,
@@ -389,7 +390,7 @@ def direct_camera(
         roll_start = round(roll_start, 1)
         roll_end = None if roll_end is None else round(float(roll_end), 1)
         target = None
-        if spec.target is not None:
+        if spec.target is not None and spec.target != "auto":
             target = TARGET_ALIASES.get(spec.target, spec.target)
             if target not in body.index:
                 raise ConfigError(f"the shot at {s / fps:g} s: target {spec.target!r} is not a joint of the dancer "

@@ -17,6 +17,8 @@ bar after minus one bar before, over its maximum), plus a small seeded jitter. A
 comes before the drawn length (and after the minimum length) is cut on: a new phrase gets a new shot.
 Occasionally (probability 0.15 × ē) a shot is drawn half a bar longer and plain beats cost no more
 than downbeats for that cut, so that a loud passage gets an off-downbeat cut on the third beat.
+Variety: after two shots of the same length, that length is drawn a fifth as often and a cut that would
+repeat it costs three bars more.
 
 Shots: sizes follow :class:`~choreocam.director.config.DirectorConfig.size_mix`, tilted toward wide
 sizes when the music is loud and tight sizes when it is quiet; a cut never keeps the size, and inside a
@@ -28,7 +30,9 @@ previous shot ended on (180-degree rule) unless the shot is a deliberate frontal
 stay nearer the front (:data:`MAX_AZIMUTH`), and their azimuth is the allowed one nearest the drawn
 azimuth that sees the face best over the whole shot, however the dancer turns (:func:`face_azimuth`);
 a tight size whose best view still shows the face in less than 70 % of the shot is replaced by a wide
-one (the director's loop): a dancer who turns away is filmed full-length.
+one (the director's loop): a dancer who turns away is filmed full-length. Variety (in the director's loop):
+sizes never go A-B-A-B, a move drawn for two shots in a row is not drawn for the third, and a Dutch shot after
+a Dutch shot leans the other way.
 """
 
 from __future__ import annotations
@@ -59,6 +63,7 @@ _PHRASE_SHOT_WEIGHT = 0.15  # × (1 − 2 energy)+: extra weight of a phrase-lon
 _FACE_FULL, _FACE_NONE = 60.0, 100.0  # face_view: full within 60 degrees, nothing beyond 100
 _FACE_PULL = 0.1  # face_azimuth: a score point is worth 900 degrees of moving away from the drawn azimuth
 _BALANCE = 4.0  # moves above their fair share of the shots so far are drawn exp(−4 · excess) as often
+_REPEAT_COST = 3.0  # plan_cuts: extra cost of a third shot as long as the two before it
 _REPEAT_WEIGHT = 0.2  # plan_cuts: a length drawn for the last two shots is drawn this much less for the third
 _CAP_FROM = 5  # the max_move_share cap applies from the fifth shot on
 #: Shot lengths an editor counts, in bars (the last is a phrase of ``bars_per_phrase`` bars).
@@ -238,6 +243,9 @@ def plan_cuts(
             idx = np.searchsorted(cand, ahead)
             nodes = np.minimum(node_cost[idx], jitter[idx]) if offbeat else node_cost[idx]
             cost = _BAR_COST * np.abs(ahead - goal) / bar + nodes
+            if len(starts) >= 3 and abs((starts[-1] - starts[-2]) - (starts[-2] - starts[-3])) <= 1:
+                # variety: the last two shots were equally long, a third of that length costs three bars more
+                cost = cost + _REPEAT_COST * (np.abs((ahead - pos) - (starts[-1] - starts[-2])) <= 1)
             pos = int(ahead[int(np.argmin(cost))])
         starts.append(pos)
     return np.asarray(starts, dtype=np.int64)

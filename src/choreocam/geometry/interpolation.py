@@ -162,7 +162,7 @@ def split_curves(curves: np.ndarray, x_from: np.ndarray | float, x_to: np.ndarra
     A segment eased by ``curves`` and cut at progress ``x_from`` (a new key there) and ``x_to`` keeps its in-betweens
     when the cut part is eased by the result: the cubic's piece between the parameters that reach ``x_from`` and
     ``x_to`` (de Casteljau blossoms), rescaled to the unit square and rounded to MMD's 0..127 grid (the only
-    error: under 1/254 of the segment's change). A piece where the curve does not rise (y flat) becomes linear.
+    error: under 1/254 of the segment's change). A piece where the curve does not rise (y flat) becomes linear; a linear curve is returned as it is.
 
     Args:
         curves: (..., 4) curves ``(x1, x2, y1, y2)`` in 0..127.
@@ -200,7 +200,10 @@ def split_curves(curves: np.ndarray, x_from: np.ndarray | float, x_to: np.ndarra
     flat = ~ok.all(axis=-1)
     out = np.stack([r1[..., 0], r2[..., 0], r1[..., 1], r2[..., 1]], axis=-1)
     out = np.where(flat[..., None], np.array([20.0, 107.0, 20.0, 107.0]) / 127.0, out)
-    return np.clip(np.rint(out * 127.0), 0, 127).astype(np.uint8)
+    out = np.clip(np.rint(out * 127.0), 0, 127).astype(np.uint8)
+    raw = np.broadcast_to(np.asarray(curves), out.shape)
+    linear = (raw[..., 0] == raw[..., 2]) & (raw[..., 1] == raw[..., 3])
+    return np.where(linear[..., None], raw, out).astype(np.uint8)  # a linear curve stays as it is
 
 
 def bezier_ease_reference(x: np.ndarray, curves: np.ndarray) -> np.ndarray:
