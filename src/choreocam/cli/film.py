@@ -12,7 +12,8 @@ from pathlib import Path
 from choreocam.core.errors import UsageError
 from choreocam.core.limits import check_frame_offset
 
-__all__ = ["camera_generate", "demo", "director_config", "film", "song_genre_probs", "stage_progress"]
+__all__ = ["camera_generate", "camera_regenerate", "demo", "director_config", "film", "song_genre_probs",
+           "stage_progress"]
 
 DIRECTORS = ("classic", "model")
 _STAGE_TEXT = {"song": "generating the song", "model": "loading the model", "music": "analysing the music",
@@ -117,7 +118,7 @@ def director_config(*, seed: int, shots_per_minute: float | None = None, intensi
 
 def _options(*, music_offset: float, seed: int, size: str, render: bool, force: bool,  # noqa: ANN202
              director=None, dancer: str = "library", library: Path | None = None,  # noqa: ANN001
-             genre: str = "auto", genre_probs=None, dance_intensity: float = 0.5):  # noqa: ANN001
+             genre: str = "auto", genre_probs=None, dance_intensity: float = 0.5, control=None):  # noqa: ANN001
     from choreocam.pipelines.film import FilmOptions
     from choreocam.pipelines.library_dance import DANCERS
     from choreocam.render.preview import parse_size
@@ -134,7 +135,7 @@ def _options(*, music_offset: float, seed: int, size: str, render: bool, force: 
         load_bundled_library(library)  # a bad library is reported before the song is analysed
     return FilmOptions(music_offset=int(music_offset), seed=seed, render=render, width=width, height=height,
                        force=force, director=director, dancer=dancer, library=library, dance_genre=genre,
-                       genre_probs=genre_probs, dance_intensity=dance_intensity)
+                       genre_probs=genre_probs, dance_intensity=dance_intensity, control=control)
 
 
 def song_genre_probs(song: Path, genre: str, genre_checkpoint: Path | None) -> dict[str, float] | None:
@@ -156,7 +157,8 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
          camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0,
          dancer: str = "library", library: Path | None = None, genre: str = "auto",
          genre_checkpoint: Path | None = None, dance_intensity: float = 0.5, dance_model: Path | None = None,
-         dance_steps: int = 50, legs: str = "planted", style: str = "animator") -> str:
+         dance_steps: int = 50, legs: str = "planted", style: str = "animator", keep: Path | None = None,
+         keep_range: list[str] | None = None, shots: Path | None = None) -> str:
     from choreocam.pipelines.film import film as run
 
     dance_fn = None
@@ -175,15 +177,17 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
         and dancer == "library" else None
     options = _options(music_offset=music_offset, seed=seed, size=size, render=render, force=force,
                        director=style_cfg, dancer=dancer, library=library, genre=genre, genre_probs=probs,
-                       dance_intensity=dance_intensity)
+                       dance_intensity=dance_intensity, control=_control(keep, keep_range, shots))
     camera_fn = None
     if camera == "model":
         if camera_checkpoint is None:
             raise UsageError("--camera model needs --camera-checkpoint RUN_DIR (a run of `choreocam train camera`)")
-        learned = _model_camera(camera_checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked first
+        from choreocam.training.camera_run import learned_camera
 
-        def camera_fn(joints, analysis):  # noqa: ANN001, ANN202
-            return learned(analysis, joints)[0]
+        learned = learned_camera(camera_checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked first
+
+        def camera_fn(joints, analysis, known=None):  # noqa: ANN001, ANN202
+            return learned(analysis, joints, known)[0]
     with stage_progress(enabled=show_progress) as update:
         result = run(song, out_dir, dance=dance, model=model, options=options, progress=update, camera_fn=camera_fn,
                      camera_name=f"classic director, style {style}" if camera_fn is None
@@ -204,78 +208,54 @@ def demo(out_dir: Path, *, seconds: float, style: str, bpm: float | None, seed: 
            + _summary(result)
 
 
-def _model_camera(checkpoint: Path, *, seed: int, steps: int, gw1: float, gw2: float):  # noqa: ANN202
-    """Load the learned camera (options and checkpoint checked now, before any other work); returns
-    ``(song, joints) → (camera VMD, camera)`` on ``song``'s timeline (features of the checkpoint's kind)."""
-    import numpy as np
+def _control(keep: Path | None, keep_range: list[str] | None, shots: Path | None):  # noqa: ANN202
+    from choreocam.pipelines.camera_direct import CameraControl
 
-    from choreocam.audio.features import music_features
-    from choreocam.pipelines.camera import CameraGenerationOptions, camera_to_vmd
-    from choreocam.pipelines.camera_eval import camera_generator
-    from choreocam.pipelines.film import FPS
-    from choreocam.training.camera_task import load_camera_model
-
-    options = CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed)
-    net, normalizers, _ = load_camera_model(checkpoint)
-    generate = camera_generator(net, normalizers, postprocess=True, options=options)
-
-    def run(song, joints):  # noqa: ANN001, ANN202
-        feats = music_features(song.y, sr=song.sr, fps=FPS, kind=net.config.music_features)
-        aligned = np.zeros((song.n_frames, feats.shape[1]), np.float32)  # the song starts at the music offset
-        src = np.arange(song.n_frames) - song.offset
-        ok = (src >= 0) & (src < feats.shape[0])
-        aligned[ok] = feats[src[ok]]
-        cam = generate(joints, aligned)
-        return camera_to_vmd(cam), cam
-
-    return run
+    return CameraControl(keep=keep, keep_ranges=tuple(keep_range or ()), shots=shots)
 
 
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
                     music_offset: float, seed: int, shots_per_minute: float | None = None,
                     intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
                     steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False,
-                    style: str = "animator") -> str:
-    from choreocam.convert.mannequin import build_mannequin
-    from choreocam.convert.mmd_playback import bake_motion, dcm_joint_positions, warn_unmatched_bones
-    from choreocam.core.paths import check_output, require_file
-    from choreocam.director import shot_statistics
-    from choreocam.formats.model import read_model
-    from choreocam.formats.vmd import read_vmd, write_vmd
-    from choreocam.pipelines.film import FPS, analyse_song, direct_song
+                    style: str = "animator", keep: Path | None = None, keep_range: list[str] | None = None,
+                    shots: Path | None = None) -> str:
+    from choreocam.pipelines.camera_direct import camera_generate as run
+    from choreocam.training.camera_run import learned_camera
 
     _director(director)
     style_cfg = director_config(seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
                                 style=style)
-    if output.suffix.lower() != ".vmd":
-        raise UsageError(f"{output}: the camera must be written as a .vmd file")
     check_frame_offset(music_offset, name="--music-offset")
-    check_output(output, force=force, inputs=[music, motion, model])
-    for path, what in ((music, "song"), (motion, "dance"), (model, "model")):
-        if path is not None:
-            require_file(path, what=what)
+    control = _control(keep, keep_range, shots)
     learned = None
     if checkpoint is not None or director == "model":
         if checkpoint is None:
             raise UsageError("--director model needs --checkpoint RUN_DIR (a run of `choreocam train camera`)")
-        learned = _model_camera(checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked before any work
-    vmd = read_vmd(motion)
-    if len(vmd.bones) == 0:
-        raise UsageError(f"{motion}: not a dance motion (it has no bone keys)")
-    mmd_model = read_model(model) if model is not None else build_mannequin()
-    song = analyse_song(music, offset=int(music_offset), n_frames=int(vmd.bones["frame"].max()) + 1)
-    baked = bake_motion(mmd_model, vmd, fps=FPS, n_frames=song.n_frames)
-    warn_unmatched_bones(baked, motion)
-    joints = dcm_joint_positions(baked, warn=False)
-    if learned is not None:
-        motion_out, cam = learned(song, joints)
-        write_vmd(motion_out, output)
-        return (f"wrote {output}: {len(motion_out.cameras)} camera keys, {len(cam.cuts) + 1} shots over "
-                f"{song.n_frames / FPS:.1f} s (learned camera from {checkpoint}, {steps} DDIM steps, "
-                f"gw1 {gw1:g}, gw2 {gw2:g}, seed {seed})")
-    camera = direct_song(joints, song, config=style_cfg)
-    write_vmd(camera.motion, output)
-    stats = shot_statistics(camera, joints=joints, fps=FPS)
-    return (f"wrote {output}: {len(camera.motion.cameras)} camera keys, {stats['n_shots']} shots "
-            f"({stats['shots_per_minute']:.1f} per minute) over {song.n_frames / FPS:.1f} s; dancer missing in "
-            f"{100 * stats['dancer_missing_rate']:.1f} % of frames")
+        learned = learned_camera(checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked before any work
+    return run(music, motion, output, model=model, config=style_cfg, music_offset=int(music_offset), control=control,
+               learned=learned, force=force,
+               label=f"learned camera from {checkpoint}, {steps} DDIM steps, gw1 {gw1:g}, gw2 {gw2:g}, seed {seed}")
+
+
+def camera_regenerate(camera: Path, music: Path, motion: Path, output: Path, *, start: str, end: str,
+                      model: Path | None, music_offset: float, seed: int, style: str = "animator",
+                      force: bool = False) -> str:
+    from choreocam.pipelines.camera_direct import camera_regenerate as run
+
+    check_frame_offset(music_offset, name="--music-offset")
+    span = f"{_seconds(start, '--from')}-{_seconds(end, '--to')}s"
+    return run(camera, music, motion, output, span=span, model=model, config=director_config(seed=seed, style=style),
+               music_offset=int(music_offset), force=force)
+
+
+def _seconds(text: str, name: str) -> float:
+    """``"30s"``, ``"30"`` or ``"1:30"`` → seconds."""
+    t = str(text).strip().lower().removesuffix("s")
+    try:
+        if ":" in t:
+            m, _, sec = t.partition(":")
+            return 60.0 * float(m) + float(sec)
+        return float(t)
+    except ValueError:
+        raise UsageError(f"{name}: {text!r} must be a time in seconds (30s) or minutes:seconds (1:30)") from None

@@ -276,6 +276,11 @@ def genre_predict_cmd(
     typer.echo(predict(song, checkpoint))
 
 
+_KEEP_HELP = "A camera VMD whose keys are kept as they are (all of them, or the spans of --keep-range)."
+_KEEP_RANGE_HELP = "A span of --keep to keep, e.g. 30-45s or 900-1350f (repeatable); the director fills the rest."
+_SHOTS_HELP = "A shot list to direct from (shots.json written by film / camera generate, edited)."
+
+
 @app.command("film")
 def film_cmd(
     song: Annotated[Path, typer.Argument(help="The song: wav, flac, ogg, mp3 (m4a/aac with ffmpeg).")],
@@ -323,8 +328,12 @@ def film_cmd(
                                                           "--genre auto).")] = None,
     dance_intensity: Annotated[float, typer.Option("--dance-intensity", help="Library dancer: 0 (calm) .. 1 "
                                                    "(energetic); 0.5 follows the song.")] = 0.5,
+    keep: Annotated[Path | None, typer.Option("--keep", help=_KEEP_HELP)] = None,
+    keep_range: Annotated[list[str] | None, typer.Option("--keep-range", help=_KEEP_RANGE_HELP)] = None,
+    shots: Annotated[Path | None, typer.Option("--shots", help=_SHOTS_HELP)] = None,
 ) -> None:
-    """Film a dance to a song: camera.vmd, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png, report.json."""
+    """Film a dance to a song: camera.vmd, shots.json, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png,
+    report.json."""
     from choreocam.cli.film import film
 
     if dance_model is not None and dance is not None:
@@ -334,7 +343,7 @@ def film_cmd(
                     shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
                     camera_checkpoint=camera_checkpoint, steps=steps, dancer=dancer, library=library, genre=genre,
                     genre_checkpoint=genre_checkpoint, dance_intensity=dance_intensity, dance_model=dance_model,
-                    style=style))
+                    style=style, keep=keep, keep_range=keep_range, shots=shots))
 
 
 @app.command("demo")
@@ -433,14 +442,44 @@ def camera_generate_cmd(
     shot_mix: Annotated[
         str | None, typer.Option("--shot-mix", help="Relative weights, e.g. long=1,full=3,medium=2,closeup=1,face=0.")
     ] = None,
+    keep: Annotated[Path | None, typer.Option("--keep", help=_KEEP_HELP)] = None,
+    keep_range: Annotated[list[str] | None, typer.Option("--keep-range", help=_KEEP_RANGE_HELP)] = None,
+    shots: Annotated[Path | None, typer.Option("--shots", help=_SHOTS_HELP)] = None,
     force: Force = False,
 ) -> None:
-    """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing)."""
+    """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing), and
+    its shot list beside it (NAME.shots.json)."""
     from choreocam.cli.film import camera_generate
 
     typer.echo(camera_generate(music, motion, output, model=model, director=director, music_offset=music_offset,
                                seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
-                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force, style=style))
+                               checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force, style=style,
+                               keep=keep, keep_range=keep_range, shots=shots))
+
+
+@camera_app.command("regenerate")
+def camera_regenerate_cmd(
+    camera: Annotated[Path, typer.Argument(help="The camera VMD to change.")],
+    start: Annotated[str, typer.Option("--from", help="Start of the span to direct anew (30s, 1:30).")],
+    end: Annotated[str, typer.Option("--to", help="End of the span (exclusive).")],
+    music: Annotated[Path, typer.Option("--music", help="The song.")],
+    motion: Annotated[Path, typer.Option("--motion", help="The dance VMD.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The new camera .vmd (never the input).")],
+    model: Annotated[
+        Path | None, typer.Option("--model", help="PMX/PMD model the dance plays on (default: the mannequin).")
+    ] = None,
+    style: Annotated[str, typer.Option("--style", help="animator, classic, or a profile JSON.")] = "animator",
+    music_offset: Annotated[
+        float, typer.Option("--music-offset", help="Motion frame at which the song starts.")
+    ] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the new span.")] = 0,
+    force: Force = False,
+) -> None:
+    """Direct one span of a camera anew; every key outside it stays as it was (cuts at the seams)."""
+    from choreocam.cli.film import camera_regenerate
+
+    typer.echo(camera_regenerate(camera, music, motion, output, start=start, end=end, model=model,
+                                 music_offset=music_offset, seed=seed, style=style, force=force))
 
 
 _VIEW_HELP = "shot (through the camera), overview (fixed camera, draws the shot frustum) or both side by side."

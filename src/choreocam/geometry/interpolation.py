@@ -162,7 +162,8 @@ def split_curves(curves: np.ndarray, x_from: np.ndarray | float, x_to: np.ndarra
     A segment eased by ``curves`` and cut at progress ``x_from`` (a new key there) and ``x_to`` keeps its in-betweens
     when the cut part is eased by the result: the cubic's piece between the parameters that reach ``x_from`` and
     ``x_to`` (de Casteljau blossoms), rescaled to the unit square and rounded to MMD's 0..127 grid (the only
-    error: under 1/254 of the segment's change). A piece where the curve does not rise (y flat) becomes linear; a linear curve is returned as it is.
+    error: under 1/254 of the segment's change). A piece where the curve does not rise (y flat) becomes linear;
+    a linear curve is returned as it is.
 
     Args:
         curves: (..., 4) curves ``(x1, x2, y1, y2)`` in 0..127.

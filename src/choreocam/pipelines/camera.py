@@ -19,6 +19,7 @@ generated), view angles are rounded to whole degrees before the fit.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,8 +34,8 @@ from choreocam.director.keys import camera_motion, fit_keys
 from choreocam.formats.vmd import VmdMotion
 from choreocam.geometry.camera import CameraPose, mmd_camera_pose, pose_to_mmd_camera
 
-__all__ = ["CameraGenerationOptions", "GeneratedCamera", "camera_to_vmd", "finish_camera", "generate_camera",
-           "replay"]
+__all__ = ["CameraGenerationOptions", "GeneratedCamera", "KnownCamera", "camera_to_vmd", "finish_camera",
+           "camera_generator", "generate_camera", "known_camera", "replay", "splice_kept"]
 
 WINDOW = 150
 HOP = 75
@@ -100,6 +101,72 @@ class _WindowGather:
         return x
 
 
+@dataclass(frozen=True, eq=False)
+class KnownCamera:
+    """Frames whose camera is known: ``values`` (F, 8) normalised polar camera, ``mask`` (F,) bool, True = known."""
+
+    values: np.ndarray
+    mask: np.ndarray
+
+
+def known_camera(kept: Any, normalizers: Any, *, n_frames: int) -> KnownCamera:
+    """The kept spans of a :class:`~choreocam.director.control.KeptCamera` as in-painting constraints: its keys
+    replayed (MMD's in-betweens), in the model's normalised polar representation ``[d, target, rotation, fov]``.
+
+    Raises:
+        ConfigError: a span past ``n_frames``.
+    """
+    from choreocam.convert.mmd_playback import camera_keys
+    from choreocam.geometry.interpolation import sample_camera
+
+    if kept.spans and kept.spans[-1][1] >= n_frames:
+        raise ConfigError(f"{kept.source}: a kept span ends at frame {kept.spans[-1][1]}, after the dance "
+                          f"({n_frames} frames)")
+    motion = VmdMotion.new_camera()
+    motion.cameras = kept.keys
+    smp = sample_camera(camera_keys(motion), fps=30.0, mode="mmd")
+    idx = np.minimum(np.arange(n_frames), len(smp.distance) - 1)  # held after the last key
+    pose = mmd_camera_pose(smp.distance[idx], smp.target[idx], smp.rotation[idx], convention="dcm")
+    full = np.concatenate([smp.distance[idx, None], smp.target[idx], smp.rotation[idx], smp.fov[idx, None],
+                           np.asarray(pose.eye)], axis=1)
+    values = np.clip(np.asarray(normalizers.camera(full), np.float64)[:, :8], -1.0, 1.0)
+    mask = np.zeros(n_frames, bool)
+    for a, b in kept.spans:
+        mask[a:b + 1] = True
+    return KnownCamera(values=values, mask=mask)
+
+
+class _Inpaint:
+    """The windows' overlap gather, then the known frames re-imposed (``KnownSamples`` over the windows)."""
+
+    def __init__(self, gather: _WindowGather, known: Any) -> None:
+        self.gather, self.known = gather, known
+
+    def apply(self, x: torch.Tensor, t: int, *, schedule: Any, generator: Any) -> torch.Tensor:
+        x = self.gather.apply(x, t, schedule=schedule, generator=generator)
+        return x if self.known is None else self.known.apply(x, t, schedule=schedule, generator=generator)
+
+    def finalize(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.gather.finalize(x)
+        return x if self.known is None else self.known.finalize(x)
+
+
+def splice_kept(camera: GeneratedCamera, kept: Any, *, tolerance: float = 0.008) -> VmdMotion:
+    """The VMD of a camera generated with kept spans: its own keys outside them (cut at every seam) and the kept
+    keys, as they are, inside them."""
+    n = camera.n_frames
+    seams = [f for a, b in kept.spans for f in (a, b + 1) if 0 < f < n]
+    cuts = np.unique(np.concatenate([np.asarray(camera.cuts, np.int64), np.asarray(seams, np.int64)]))
+    motion = camera_to_vmd(dataclasses.replace(camera, cuts=cuts), tolerance=tolerance)
+    keys = motion.cameras
+    inside = np.zeros(len(keys), bool)
+    for a, b in kept.spans:
+        inside |= (keys["frame"] >= a) & (keys["frame"] <= b)
+    merged = np.concatenate([keys[~inside], kept.keys.astype(keys.dtype)])
+    motion.cameras = merged[np.argsort(merged["frame"], kind="stable")]
+    return motion
+
+
 def _windows(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
     if a.shape[0] < WINDOW:  # a song shorter than one window: hold the last frame
         a = np.concatenate([a, np.repeat(a[-1:], WINDOW - a.shape[0], axis=0)])
@@ -114,6 +181,7 @@ def generate_camera(
     *,
     options: CameraGenerationOptions = CameraGenerationOptions(),
     progress: Any = None,
+    known: KnownCamera | None = None,
 ) -> GeneratedCamera:
     """Sample a camera for a whole dance.
 
@@ -124,6 +192,8 @@ def generate_camera(
         music: (F, D) music features of the model's kind, on the same frames.
         options: sampling settings.
         progress: called with (step, steps).
+        known: frames whose camera is given (:func:`known_camera`): in-painted after every step (noised to the
+            step's level, exact at the end), so the model leads into and out of them.
 
     Raises:
         ConfigError: shapes that do not match the model, or a non-polar model.
@@ -153,6 +223,16 @@ def generate_camera(
     sampler.set_timesteps(int(options.steps))
     guidance = SeparatedGuidance(strong="dance", weak="music", gw1=options.gw1, gw2=options.gw2, ramp=options.ramp)
     generator = torch.Generator().manual_seed(int(options.seed))
+    known_samples = None
+    if known is not None:
+        from choreocam.diffusion.guidance import KnownSamples
+
+        if known.values.shape != (n, 8) or known.mask.shape != (n,):
+            raise ConfigError(f"known camera must cover the {n} frames as (frames, 8) values and a (frames,) mask, "
+                              f"got {known.values.shape} and {known.mask.shape}")
+        known_samples = KnownSamples(
+            torch.as_tensor(_windows(known.values.astype(np.float32), starts), dtype=torch.float32),
+            torch.as_tensor(_windows(known.mask[:, None], starts)))
     callback = None
     if progress is not None:
         def callback(info: Any) -> None:
@@ -162,7 +242,8 @@ def generate_camera(
     try:
         with torch.no_grad():
             x0 = sample(CameraDenoiserAdapter(model), sampler, (len(starts), WINDOW, cfg.camera_dim),
-                        generator=generator, conditions=cond, guidance=guidance, inpaint=_WindowGather(starts),
+                        generator=generator, conditions=cond, guidance=guidance,
+                        inpaint=_Inpaint(_WindowGather(starts), known_samples),
                         callback=callback, condition_cache=not options.naive, batch_branches=not options.naive)
     finally:
         model.train(was_training)
@@ -226,3 +307,40 @@ def camera_to_vmd(camera: GeneratedCamera, *, tolerance: float = 0.008) -> VmdMo
 def replay(motion: VmdMotion) -> CameraPose:
     """The camera a VMD plays in MMD (per frame at 30 fps)."""
     return sample_camera_track(motion).pose
+
+
+#: ``generate(joints (F, 60, 3), music (F, D), *, music_available=True, known=None) → GeneratedCamera``.
+Generator = Any
+
+
+def camera_generator(model: Any, normalizers: Any, *, options: Any = None, seed_camera: Any = None,
+                     postprocess: bool = False) -> Generator:
+    """``generate(joints, music)`` of any camera model: the diffusion denoiser (long-mode sampling with
+    ``options``, :func:`choreocam.pipelines.camera.generate_camera`) or a baseline (``options.seed`` and
+    ``seed_camera`` passed on). Without post-processing by default (how the metrics are computed, spec §7.2)."""
+    from choreocam.models.camera_baselines import CameraFactAR, CameraLSTM
+    from choreocam.models.camera_denoiser import CameraDenoiser
+
+    if isinstance(model, CameraDenoiser):
+        opts = dataclasses.replace(options or CameraGenerationOptions(), postprocess=postprocess)
+
+        def generate(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True, known: Any = None
+                     ) -> Any:
+            return generate_camera(model, normalizers, joints, music,
+                                   options=opts if music_available else dataclasses.replace(opts, gw2=0.0),
+                                   known=known)
+
+        return generate
+    if isinstance(model, CameraLSTM | CameraFactAR):
+        from choreocam.pipelines.camera_baselines import generate_camera_baseline
+
+        seed = 0 if options is None else int(options.seed)
+
+        def generate_baseline(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True) -> Any:
+            if not music_available:
+                music = np.zeros_like(music)
+            return generate_camera_baseline(model, normalizers, joints, music, seed_camera=seed_camera,
+                                            postprocess=postprocess, seed=seed)
+
+        return generate_baseline
+    raise ConfigError(f"camera_generator: not a camera model: {type(model).__name__}")

@@ -18,7 +18,7 @@ zeros and are never used); the baselines, which have no condition dropout, recei
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ import numpy as np
 from choreocam.core.errors import ConfigError
 from choreocam.core.paths import PathLike
 from choreocam.evaluation.suite import CameraPiece, MetricReport, evaluate_camera
+from choreocam.pipelines.camera import camera_generator
 
 __all__ = ["DcmEvalPiece", "camera_generator", "diffusion_camera_generator", "evaluate_camera_model",
            "load_eval_pieces", "predicted_piece", "write_camera_preview"]
@@ -85,38 +86,6 @@ def predicted_piece(camera: Any, piece: DcmEvalPiece) -> CameraPiece:
     mask = np.asarray(joint_visibility(piece.joints, pose, fov, rule="dcm"))
     return CameraPiece(np.asarray(pose.eye), np.asarray(pose.x_axis), np.asarray(pose.y_axis),
                        np.asarray(pose.z_axis), fov, piece.joints, mask=mask, name=piece.gt.name)
-
-
-def camera_generator(model: Any, normalizers: Any, *, options: Any = None, seed_camera: Any = None,
-                     postprocess: bool = False) -> Generator:
-    """``generate(joints, music)`` of any camera model: the diffusion denoiser (long-mode sampling with
-    ``options``, :func:`choreocam.pipelines.camera.generate_camera`) or a baseline (``options.seed`` and
-    ``seed_camera`` passed on). Without post-processing by default (how the metrics are computed, spec §7.2)."""
-    from choreocam.models.camera_baselines import CameraFactAR, CameraLSTM
-    from choreocam.models.camera_denoiser import CameraDenoiser
-    from choreocam.pipelines.camera import CameraGenerationOptions, generate_camera
-
-    if isinstance(model, CameraDenoiser):
-        opts = replace(options or CameraGenerationOptions(), postprocess=postprocess)
-
-        def generate(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True) -> Any:
-            return generate_camera(model, normalizers, joints, music,
-                                   options=opts if music_available else replace(opts, gw2=0.0))
-
-        return generate
-    if isinstance(model, CameraLSTM | CameraFactAR):
-        from choreocam.pipelines.camera_baselines import generate_camera_baseline
-
-        seed = 0 if options is None else int(options.seed)
-
-        def generate_baseline(joints: np.ndarray, music: np.ndarray, *, music_available: bool = True) -> Any:
-            if not music_available:
-                music = np.zeros_like(music)
-            return generate_camera_baseline(model, normalizers, joints, music, seed_camera=seed_camera,
-                                            postprocess=postprocess, seed=seed)
-
-        return generate_baseline
-    raise ConfigError(f"camera_generator: not a camera model: {type(model).__name__}")
 
 
 def diffusion_camera_generator(model: Any, normalizers: Any, *, options: Any = None) -> Generator:

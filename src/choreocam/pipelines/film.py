@@ -51,7 +51,8 @@ __all__ = [
 
 FPS = 30.0
 #: Every file :func:`film` may write, in the order it writes them.
-FILM_OUTPUTS = ("dance.vmd", "dance.bvh", "model.pmx", "camera.vmd", "preview.mp4", "storyboard.png", "report.json")
+FILM_OUTPUTS = ("dance.vmd", "dance.bvh", "model.pmx", "camera.vmd", "shots.json", "preview.mp4", "storyboard.png",
+                "report.json")
 #: BVH length unit: metres (1 MMD unit = 8 cm).
 BVH_SCALE = 0.08
 #: (stage, done, total): called as a stage progresses (total 0 for a stage without steps).
@@ -76,6 +77,8 @@ class FilmOptions:
         dance_genre: the library dancer's ``--genre`` (:func:`~choreocam.pipelines.library_dance.library_genre`).
         genre_probs: the genre network's probabilities for ``dance_genre="auto"`` (None: the tempo decides).
         dance_intensity: the library dancer's intensity, 0..1.
+        control: the camera controls (:class:`~choreocam.pipelines.camera_direct.CameraControl`: ``--keep``,
+            ``--keep-range``, ``--shots``).
     """
 
     music_offset: int = 0
@@ -90,6 +93,7 @@ class FilmOptions:
     dance_genre: str = "auto"
     genre_probs: Any = None
     dance_intensity: float = 0.5
+    control: Any = None
 
     def __post_init__(self) -> None:
         check_frame_offset(self.music_offset)
@@ -190,8 +194,10 @@ def _director_config(options: FilmOptions) -> Any:
     return options.director
 
 
-def direct_song(joints: np.ndarray, song: SongAnalysis, *, config: Any = None) -> Any:
-    """The classical director's camera (a :class:`~choreocam.director.DirectedCamera`) on ``song``'s timeline.
+def direct_song(joints: np.ndarray, song: SongAnalysis, *, config: Any = None, keep: Any = None,
+                shots: Any = None) -> Any:
+    """The classical director's camera (a :class:`~choreocam.director.DirectedCamera`) on ``song``'s timeline,
+    with kept spans and a shot list (:func:`choreocam.director.direct_camera`).
 
     Raises:
         ConfigError: the joints and the song's timeline differ in length.
@@ -201,7 +207,7 @@ def direct_song(joints: np.ndarray, song: SongAnalysis, *, config: Any = None) -
     if joints.shape[0] != song.n_frames:
         raise ConfigError(f"the dance has {joints.shape[0]} frames but the song's timeline {song.n_frames}")
     return direct_camera(joints, beats=song.beats, fps=FPS, config=config or DirectorConfig(),
-                         energy=np.clip(song.energy, 0.0, 1.0), phrases=song.phrase_frames)
+                         energy=np.clip(song.energy, 0.0, 1.0), phrases=song.phrase_frames, keep=keep, shots=shots)
 
 
 @dataclass
@@ -278,7 +284,9 @@ def film(
         progress: per-stage progress callback.
         extra_report: more entries for report.json (e.g. how a generated song was made).
         camera_fn: another camera maker (e.g. the learned camera): ``(joints (F, 60, 3), song) →``
-            camera :class:`~choreocam.formats.vmd.VmdMotion`; default the classical director.
+            camera :class:`~choreocam.formats.vmd.VmdMotion`; default the classical director. With camera
+            controls (``options.control``) it is called with a third argument, the
+            :class:`~choreocam.director.control.KeptCamera` to in-paint and keep.
         camera_name: what ``report.json`` calls the camera maker.
         dance_fn: another dance maker when ``dance`` is None (e.g. a learned dance model):
             ``(song, MMD model) → (dance VMD on the song's timeline, report.json's "dance" entry)``.
@@ -290,6 +298,8 @@ def film(
     out = Path(out_dir)
     song_path = require_file(song, what="song")
     inputs = [song_path] + [require_file(p, what=w) for p, w in ((dance, "dance"), (model, "model")) if p is not None]
+    if options.control is not None:
+        inputs += [require_file(p, what="camera control file") for p in options.control.inputs()]
     check_film_outputs(out, model_given=model is not None, render=options.render, force=options.force,
                        inputs=inputs)
     with StagedFolder(out, replaces=FILM_OUTPUTS) as staged:
@@ -351,16 +361,29 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
     stages.stop()
 
     stages.start("director")
+    from choreocam.pipelines.camera_direct import resolve_control
+
+    keep, specs = resolve_control(options.control, analysis.n_frames)
     if camera_fn is None:
-        camera = direct_song(joints, analysis, config=_director_config(options))
+        camera = direct_song(joints, analysis, config=_director_config(options), keep=keep, shots=specs)
         camera_motion = camera.motion
-    else:
+    elif keep is None and not specs:
         camera = camera_motion = camera_fn(joints, analysis)
+    else:  # the learned camera, in-painted with the kept spans and the listed shots (solved by the director)
+        from choreocam.pipelines.camera_direct import listed_as_kept
+
+        known = listed_as_kept(joints, analysis, _director_config(options), specs, keep) if specs else keep
+        camera = camera_motion = camera_fn(joints, analysis, known)
     stages.stop()
 
     stages.start("export")
     files["camera.vmd"] = out / "camera.vmd"
     write_vmd(camera_motion, files["camera.vmd"])
+    if camera_fn is None:
+        from choreocam.pipelines.camera_direct import write_shots
+
+        files["shots.json"] = out / "shots.json"
+        write_shots(files["shots.json"], camera, meta={"camera": "camera.vmd", "seed": int(camera.config.seed)})
     files["dance.vmd"] = out / "dance.vmd"
     if dance is not None:
         atomic_write_bytes(files["dance.vmd"], Path(dance).read_bytes())  # the input's bytes, the umask's mode
@@ -411,7 +434,10 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
                    "n_keys": stats.get("n_keys"), "mean_fov": round(stats["mean_fov"], 2),
                    "dancer_missing_rate": stats.get("dancer_missing_rate"),
                    "dancer_half_missing_rate": stats.get("dancer_half_missing_rate"),
-                   "rule_of_180_violations": stats.get("rule_of_180_violations")},
+                   "rule_of_180_violations": stats.get("rule_of_180_violations"),
+                   **({"kept": {"camera": keep.source, "spans_frames": [list(x) for x in keep.spans],
+                                "keys_copied": keep.copied}} if keep is not None else {}),
+                   **({"shots_listed": len(specs), "shots_file": str(options.control.shots)} if specs else {})},
         "timings_seconds": stages.seconds,
         "files": sorted([*files, "report.json"]),
         **(extra_report or {}),
