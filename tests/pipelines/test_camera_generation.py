@@ -76,3 +76,39 @@ def test_bad_inputs(setup):
         generate_camera(model, norm, joints, music[:, :10])
     with pytest.raises(ConfigError, match="steps must be an integer"):
         CameraGenerationOptions(steps=0)
+
+
+def test_kept_spans_are_in_painted_and_their_keys_kept(setup):
+    """The learned camera with a kept span: the sampled camera equals the kept one there (exact at the end of the
+    loop), leads into it, and the VMD carries the kept keys byte for byte with cuts at the seams."""
+    from choreocam.director.control import keep_camera
+    from choreocam.formats.vmd import CAMERA_KEY_DTYPE, VmdMotion
+    from choreocam.pipelines.camera import known_camera, splice_kept
+
+    model, norm, joints, music = setup
+    keys = np.zeros(3, CAMERA_KEY_DTYPE)
+    keys["frame"] = [0, 120, N - 1]
+    keys["distance"] = [-40.0, -30.0, -50.0]
+    keys["target"] = [[0.0, 8.0, 0.0], [1.0, 9.0, 0.5], [0.0, 10.0, 0.0]]
+    keys["rotation"] = [[0.1, 0.5, 0.0], [0.0, 1.0, 0.05], [0.2, 1.5, 0.0]]
+    keys["fov"] = [30, 35, 40]
+    keys["interpolation"] = 20
+    user = VmdMotion.new_camera()
+    user.cameras = keys
+    kept = keep_camera(user, [(60, 140)], n_frames=N)
+    known = known_camera(kept, norm, n_frames=N)
+    assert known.mask.sum() == 81
+    cam = generate_camera(model, norm, joints, music, options=CameraGenerationOptions(steps=3, postprocess=False),
+                          known=known)
+    want = np.asarray(norm.camera(np.concatenate([known.values, np.zeros((N, 3))], axis=1), inverse=True))[:, :8]
+    np.testing.assert_allclose(cam.polar[60:141], want[60:141], atol=1e-3)
+    free = generate_camera(model, norm, joints, music, options=CameraGenerationOptions(steps=3, postprocess=False))
+    assert not np.allclose(free.polar[60:141], want[60:141], atol=1e-2)
+    motion = splice_kept(cam, kept)
+    span = motion.cameras[(motion.cameras["frame"] >= 60) & (motion.cameras["frame"] <= 140)]
+    assert span.tobytes() == kept.keys.tobytes()
+    frames = set(motion.cameras["frame"].tolist())
+    assert {59, 60, 140, 141} <= frames
+    with pytest.raises(ConfigError, match="known camera must cover"):
+        generate_camera(model, norm, joints[:200], music[:200], options=CameraGenerationOptions(steps=1),
+                        known=known)
