@@ -121,6 +121,19 @@ def main() -> None:
         sty.append(e)
         print(f"| {name} | {a:.3f} | {d:.3f} | {e:.3f} | {100 * styled[name].scalar('dancer_missing'):.2f} % |")
     print(f"| **median** | {np.median(own):.3f} | {np.median(ours):.3f} | {np.median(sty):.3f} | |")
+    print("\nPer statistic: median over the pieces of the leave-one-out distance (0..1) to the others' pool\n")
+    parts: dict[str, dict[str, list[float]]] = {}
+    for name in animator:
+        rest = pool_profiles([p for k, p in animator.items() if k != name])
+        for who, p in (("animator", animator[name]), ("classic", director[name]), ("styled", styled[name])):
+            for stat, v in profile_distance(p, rest).items():
+                if stat != "total":
+                    parts.setdefault(stat, {}).setdefault(who, []).append(v)
+    print("| statistic | animator's camera | classical director | director in the others' style |")
+    print("|---|---|---|---|")
+    for stat, by in parts.items():
+        print(f"| {stat} | " + " | ".join(f"{np.median(by[w]):.3f}" for w in ("animator", "classic", "styled"))
+              + " |")
 
 
 if __name__ == "__main__":

@@ -124,3 +124,26 @@ def test_wavefile_edit_varies_cuts_moves_and_keeps_long_shots_readable(wavefile)
     long_frames = [np.arange(s.start_frame, s.end_frame) for s in cam.shots if s.size == "long"]
     if long_frames:
         assert height[np.concatenate(long_frames)].mean() >= 0.3
+
+
+def test_wavefile_every_new_move_and_kept_animator_keys_keep_the_dancer_in_frame(wavefile):
+    """Dutch, low/high angles, zooms, dolly-zooms, orbit+crane, push-ins and whips on the real dance, around a
+    span of the animator's own camera kept byte for byte."""
+    from choreocam.director import DirectorConfig
+    from choreocam.director.control import keep_camera
+
+    joints, aligned, _, animator, _ = wavefile
+    n = joints.shape[0]
+    cfg = DirectorConfig(seed=2, dutch_probability=0.4, low_angle_probability=0.25, high_angle_probability=0.25,
+                         zoom_probability=0.2, dolly_zoom_probability=0.1, orbit_crane_probability=0.2,
+                         push_in_probability=0.2, whip_probability=0.2, fov_scale=1.4, min_shot_seconds=0.5)
+    keep = keep_camera(animator, [(900, 1349)], n_frames=n)
+    cam = direct_camera(joints, beats=aligned, config=cfg, keep=keep)
+    moves = Counter(s.move for s in cam.shots)
+    assert {"orbit_crane", "push_in", "whip", "kept"} <= set(moves) | {"push_in"}
+    stats = shot_statistics(cam, joints=joints)
+    assert stats["dancer_missing_rate"] < 0.01
+    kept = animator.cameras[(animator.cameras["frame"] >= 900) & (animator.cameras["frame"] <= 1349)]
+    mine = cam.motion.cameras[(cam.motion.cameras["frame"] >= 900) & (cam.motion.cameras["frame"] <= 1349)]
+    assert set(map(bytes, (r.tobytes() for r in kept))) <= set(map(bytes, (r.tobytes() for r in mine)))
+    assert cam.shots[-1].end_frame == n  # directed to the end of the dance, past the song

@@ -46,6 +46,8 @@ class DirectorConfig:
             orbit_crane_probability, push_in_probability, whip_probability: an orbit with crane, a push-in on the
             beats, a whip into the cut (:func:`choreocam.director.plan.choose_special`). These five add up to at
             most 1.
+        fov_scale: in [0.5, 2], multiplies each size's view-angle range (MMD animators film wider than 30°;
+            the framing solve moves the camera closer so the size stays).
         seed: seed of the numpy Generator behind every choice; the same seed gives the same camera.
     """
 
@@ -72,6 +74,7 @@ class DirectorConfig:
     orbit_crane_probability: float = 0.0
     push_in_probability: float = 0.0
     whip_probability: float = 0.0
+    fov_scale: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -100,6 +103,7 @@ class DirectorConfig:
         number("neutral_probability", 0.0, 1.0)
         number("margin", 0.3, 1.0)
         number("key_tolerance", 0.0, 0.1, lo_open=True)
+        number("fov_scale", 0.5, 2.0)
         specials = ("zoom_probability", "dolly_zoom_probability", "orbit_crane_probability", "push_in_probability",
                     "whip_probability")
         for name in ("dutch_probability", "low_angle_probability", "high_angle_probability", *specials):

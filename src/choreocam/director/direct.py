@@ -372,7 +372,8 @@ def direct_camera(
                     size = choose_size(prev_size, energy_s, at_phrase=at_phrase, config=config, rng=rng,
                                        exclude=set(TIGHT_SIZES) | avoid)
         fr = FRAMING[size]
-        fov = spec.fov if spec.fov is not None else int(rng.integers(fr.fov[0], fr.fov[1] + 1))
+        lo_fov, hi_fov = (int(round(v * config.fov_scale)) for v in fr.fov)
+        fov = spec.fov if spec.fov is not None else int(rng.integers(lo_fov, hi_fov + 1))
         elevation = float(rng.uniform(*fr.elevation))
         angle, roll = choose_style(size, fov, config=config, rng=rng, previous_roll=prev_roll)
         if isinstance(spec.angle, str):

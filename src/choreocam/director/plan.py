@@ -3,7 +3,8 @@
 Cuts (:func:`plan_cuts`) are placed the way an editor counts bars. Where the timeline runs on past the song
 (a dance longer than its music) or starts before it, the beat grid is continued at the song's tempo, so the
 edit goes on cutting on the pulse to the end. From each cut, the next shot's
-length is drawn in bars from {1, 2, 3, 4, phrase (8 bars)} with weights
+length is drawn in bars from {1, 2, 3, 4, phrase (8 bars)} (and one or two beats, ¼ and ½ bar, when they are
+no shorter than ``min_shot_seconds``) with weights
 ``exp(−ln²(k / c) / (2σ²))`` (σ = ``shot_length_spread``), where c is set so that the expected length
 is the target T = mean_shot · (1 + energy_cut_gain · (1 − 2ē)) of the energy ē of the next two
 bars: loud passages get short shots, quiet ones long ones, and the mix varies with the seed; below
@@ -68,6 +69,8 @@ _REPEAT_WEIGHT = 0.2  # plan_cuts: a length drawn for the last two shots is draw
 _CAP_FROM = 5  # the max_move_share cap applies from the fifth shot on
 #: Shot lengths an editor counts, in bars (the last is a phrase of ``bars_per_phrase`` bars).
 SHOT_BARS = (1, 2, 3, 4)
+#: Shorter lengths (one beat, two beats), drawn only when they are at least the style's shortest shot.
+SHORT_BARS = (0.25, 0.5)
 _PHRASE_BARS = 8
 
 #: Largest azimuth from the line of action (degrees) per shot size: the face stays visible in tight shots.
@@ -207,7 +210,8 @@ def plan_cuts(
     phrase_bars = _PHRASE_BARS
     if phrases.size > 1:
         phrase_bars = max(int(round(float(np.median(np.diff(phrases))) / bar)), max(SHOT_BARS) + 1)
-    choices = (*SHOT_BARS, phrase_bars)
+    short = tuple(c for c in SHORT_BARS if c * bar >= min_len)  # one- and two-beat shots when the style allows
+    choices = (*short, *SHOT_BARS, phrase_bars)
     starts = [0]
     pos = 0
     drawn: list[int] = []

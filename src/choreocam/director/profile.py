@@ -340,13 +340,35 @@ def profile_table(profile: CameraProfile) -> str:
     return "\n".join(lines)
 
 
+_CLASSIC_FOV = 30.0  # about the classical director's median view angle (degrees)
+
+
+def _median_of_bins(dist: dict[str, float] | None, edges: Sequence[float]) -> float | None:
+    """The median of a histogram over the bins ``<e0, <e1, …, >=e_last`` (linear inside a bin; the open ends are
+    taken as wide as their neighbours)."""
+    if not dist:
+        return None
+    lo = [2 * edges[0] - edges[1], *edges]
+    hi = [*edges, 2 * edges[-1] - edges[-2]]
+    acc = 0.0
+    for (name, share), a, b in zip(dist.items(), lo, hi, strict=True):
+        if acc + share >= 0.5 and share > 0:
+            return float(a + (b - a) * (0.5 - acc) / share)
+        acc += share
+    return float(hi[-1])
+
+
 def style_config(profile: CameraProfile, *, seed: int = 0, base: Any = None) -> Any:
     """The director's knobs (a :class:`~choreocam.director.config.DirectorConfig`) that film in a profile's style.
 
     The mapping: mean shot length = 60 / shots per minute (1–12 s); the size mix = the profile's size fractions
     (+0.02 each); Dutch probability = the fraction of frames rolled 10° or more, its range (8, 22)° or (10, 30)° when
     strong rolls dominate; low / high angle probabilities = the vertical fractions; zoom probability = zoomed shots
-    per shot, dolly-zoom probability = the dolly-zoom share of the moves; motion intensity = 1 − the static share.
+    per shot, dolly-zoom probability = the dolly-zoom share of the moves; whip probability = the whip share;
+    orbit-with-crane probability = 0.3 × the orbit share (at most 4 × the crane share); push-in probability =
+    0.3 × the dolly share (the profile sees a push-in as a dolly); motion intensity = 1 − the static share;
+    view-angle scale = the profile's median view angle / 30° (0.6–1.8); shortest shot 0.5 s when more than a
+    tenth of the profile's shots are under a second.
     Everything else is ``base``'s (default: the classical director's).
     """
     import dataclasses
@@ -362,13 +384,22 @@ def style_config(profile: CameraProfile, *, seed: int = 0, base: Any = None) -> 
     zoom = float(np.clip(profile.sums.get("zooms", 0.0) / max(profile.n_shots, 1), 0.0, 0.9))
     dolly_zoom = float(min(moves.get("dolly_zoom", 0.0), 0.9 - zoom))
     dutch = float(np.clip(roll["dutch"] + roll["strong"], 0.0, 1.0))
+    left = max(0.0, 0.95 - zoom - max(dolly_zoom, 0.0))
+    fov_median = _median_of_bins(profile.distribution("fov"), FOV_BINS)
+    fov_scale = 1.0 if fov_median is None else float(np.clip(fov_median / _CLASSIC_FOV, 0.6, 1.8))
+    lengths = profile.distribution("shot_seconds") or {}
+    min_shot = 0.5 if lengths.get("<1", 0.0) > 0.1 else cfg.min_shot_seconds
+    whip = float(min(moves.get("whip", 0.0), left))
+    orbit_crane = float(min(0.3 * min(moves.get("orbit", 0.0), 4.0 * moves.get("crane", 0.0)), left - whip))
+    push_in = float(min(0.3 * moves.get("dolly", 0.0), left - whip - orbit_crane))
     return dataclasses.replace(
-        cfg, seed=int(seed), mean_shot_seconds=mean, min_shot_seconds=min(cfg.min_shot_seconds, 0.5 * mean),
+        cfg, seed=int(seed), mean_shot_seconds=mean, min_shot_seconds=min(min_shot, 0.5 * mean), fov_scale=fov_scale,
         max_shot_seconds=max(cfg.max_shot_seconds, 2.0 * mean),
         size_mix=tuple(float(size[k]) + 0.02 for k in SHOT_SIZES), dutch_probability=dutch,
         dutch_degrees=(10.0, 30.0) if roll["strong"] > roll["dutch"] else (8.0, 22.0),
         low_angle_probability=float(vert["low"]), high_angle_probability=float(min(vert["high"], 1.0 - vert["low"])),
-        zoom_probability=zoom, dolly_zoom_probability=max(dolly_zoom, 0.0),
+        zoom_probability=zoom, dolly_zoom_probability=max(dolly_zoom, 0.0), whip_probability=whip,
+        orbit_crane_probability=max(orbit_crane, 0.0), push_in_probability=max(push_in, 0.0),
         motion_intensity=float(np.clip(1.0 - moves.get("static", 0.0), 0.1, 1.0)))
 
 
