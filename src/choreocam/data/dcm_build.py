@@ -79,6 +79,7 @@ __all__ = [
     "dcm_global_transforms",
     "missing_standard_bones",
     "random_long2short",
+    "standard_bone_names",
     "raw_sequences",
     "read_dcm_splits",
     "write_dcm_splits",
@@ -483,8 +484,8 @@ def _init_worker(model: Any) -> None:
 _STANDARD_BONES: frozenset[str] | None = None
 
 
-def _standard_bones() -> frozenset[str]:
-    """The MMD standard bone names (those of choreocam's mannequin: 全ての親, センター, グルーブ, 腰, 上半身2, 捩 bones, IK...)."""
+def standard_bone_names() -> frozenset[str]:
+    """The MMD standard bone names: those of choreocam's mannequin (全ての親, センター, グルーブ, 腰, 上半身2, ...)."""
     global _STANDARD_BONES
     if _STANDARD_BONES is None:
         from choreocam.convert.mannequin import build_mannequin  # noqa: PLC0415
@@ -495,9 +496,9 @@ def _standard_bones() -> frozenset[str]:
 
 def missing_standard_bones(motion: Any, model: Any) -> dict[str, int]:
     """Standard MMD bones that ``motion`` keys and ``model`` lacks → their key counts (their motion is lost when
-    the motion is played on that model: e.g. グルーブ carries the vertical bounce of many dances, 上半身2 the chest)."""
+    the motion is played on that model: グルーブ carries the vertical bounce of many dances, 上半身2 the chest)."""
     names = set(model.skeleton.names)
-    std = _standard_bones()
+    std = standard_bone_names()
     out: dict[str, int] = {}
     for n in motion.bone_names():
         if n in std and n not in names:

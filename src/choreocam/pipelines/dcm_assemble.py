@@ -58,8 +58,8 @@ FPS = 30.0
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3", ".m4a", ".aac")
 #: Sample rate of the silent placeholder of a piece without a song.
 SILENT_SR = 16000
-#: A dance must key at least this many of the 60 DCM joints (MMD standard bone names) to be filmed.
-MIN_DCM_BONES = 4
+#: A dance must key at least this many MMD standard bones (センター, 上半身, 左腕, ...) to be filmed.
+MIN_STANDARD_BONES = 3
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _SPEC_KEYS = {"name", "camera", "dance", "dances", "music", "music_offset", "category", "group"}
 
@@ -263,8 +263,8 @@ class _Checked:
 def _check_piece(spec: PieceSpec) -> tuple[_Checked, list[str]]:
     """Read and validate a piece's files (typed one-line errors naming the file and what was expected)."""
     from choreocam.audio.io import load_audio
+    from choreocam.data.dcm_build import standard_bone_names
     from choreocam.formats.vmd import read_vmd
-    from choreocam.geometry.skeletons import DCM_JOINTS
 
     notes: list[str] = []
     for p in (spec.camera, *spec.dances, *([spec.music] if spec.music else [])):
@@ -275,16 +275,16 @@ def _check_piece(spec: PieceSpec) -> tuple[_Checked, list[str]]:
         raise FormatError(f"{spec.camera}: expected a camera VMD (camera keys), found "
                           f"{len(cam.bones)} bone keys and no camera key")
     frames = []
-    joints = set(DCM_JOINTS)
+    standard = standard_bone_names()
     for p in spec.dances:
         v = read_vmd(p)
         if len(v.bones) == 0:
             what = f"{len(v.cameras)} camera keys" if len(v.cameras) else f"{len(v.morphs)} morph keys only"
             raise FormatError(f"{p}: expected a dance VMD (bone keys), found {what}")
-        names = set(v.bone_names()) & joints
-        if len(names) < MIN_DCM_BONES:
-            raise FormatError(f"{p}: keys {len(names)} of the 60 DCM joints (MMD standard bone names such as 上半身, "
-                              f"左腕); expected a dance for an MMD model (at least {MIN_DCM_BONES})")
+        names = set(v.bone_names()) & standard
+        if len(names) < MIN_STANDARD_BONES:
+            raise FormatError(f"{p}: keys {len(names)} MMD standard bones (センター, 上半身, 左腕, ...); expected "
+                              f"a dance for an MMD model (at least {MIN_STANDARD_BONES})")
         frames.append(int(v.bones["frame"].max()) + 1)
     last = int(cam.cameras["frame"].max())
     y, sr = None, float(SILENT_SR)
@@ -372,7 +372,8 @@ def assemble_dcm_raw(pieces: Sequence[PieceSpec], out_dir: PathLike, *, force: b
             seq_group[i] = spec.fold
             report.sequences.append({
                 "seq": i, "piece": spec.name, "dancer": k, "group": spec.fold, "category": spec.category,
-                "dance": str(dance), "camera": str(spec.camera), "music": None if spec.music is None else str(spec.music),
+                "dance": str(dance), "camera": str(spec.camera),
+                "music": None if spec.music is None else str(spec.music),
                 "music_offset": spec.music_offset, "has_music": c.audio is not None,
                 "frames": int(min(frames, c.camera_last + 1)), "dance_frames": int(frames),
                 "camera_last_key": c.camera_last})
