@@ -47,18 +47,21 @@ def _split_of(gt: Path) -> tuple[Path, str]:
     return (gt.parent, gt.name) if gt.name in DCM_SPLITS else (gt, "Test")
 
 
-def eval_camera_checkpoint(checkpoint: Path, gt: Path, *, out: Path | None, steps: int, seed: int,
+def eval_camera_checkpoint(checkpoint: Path, gt: Path, *, out: Path | None, steps: int | None, seed: int,
                            plots: bool) -> str:
-    """Generate every piece of the split with a trained camera model and score the set."""
-    from choreocam.pipelines.camera import CameraGenerationOptions
+    """Generate every piece of the split with a trained camera model and score the set (``steps`` None: the
+    checkpoint's own step count)."""
     from choreocam.pipelines.camera_eval import camera_generator, evaluate_camera_model, load_eval_pieces
     from choreocam.pipelines.evaluate import write_report
+    from choreocam.training.camera_run import sampling_options
     from choreocam.training.camera_task import load_camera_model
 
     model, normalizers, meta = load_camera_model(checkpoint)
     root, split = _split_of(gt)
     pieces = load_eval_pieces(root, split=split, music=model.config.music_features)
-    generate = camera_generator(model, normalizers, options=CameraGenerationOptions(steps=steps, seed=seed))
+    options = sampling_options(meta, steps=steps, seed=seed)
+    steps = options.steps
+    generate = camera_generator(model, normalizers, options=options)
     label = f"{meta.get('label', 'model')} (step {meta['step']})"
     report = evaluate_camera_model(generate, pieces, label=label)
     report.meta.update(checkpoint=str(checkpoint), data=str(root), split=split, steps=steps, seed=seed)
@@ -69,7 +72,7 @@ def eval_camera_checkpoint(checkpoint: Path, gt: Path, *, out: Path | None, step
 
 
 def eval_camera(pred: list[Path], gt: Path, *, out: Path | None, runs: list[str], vmd_mode: str,
-                plots: bool, checkpoint: Path | None = None, steps: int = 50, seed: int = 0,
+                plots: bool, checkpoint: Path | None = None, steps: int | None = None, seed: int = 0,
                 force: bool = False) -> str:
     from choreocam.pipelines.evaluate import evaluate_camera_dirs, evaluate_camera_runs
 

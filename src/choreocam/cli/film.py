@@ -154,7 +154,7 @@ def song_genre_probs(song: Path, genre: str, genre_checkpoint: Path | None) -> d
 def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, music_offset: float, camera: str,
          seed: int, size: str, render: bool, force: bool, show_progress: bool = True,
          shots_per_minute: float | None = None, intensity: float | None = None, shot_mix: str | None = None,
-         camera_checkpoint: Path | None = None, steps: int = 50, gw1: float = 1.75, gw2: float = 1.0,
+         camera_checkpoint: Path | None = None, steps: int | None = None, gw1: float = 1.75, gw2: float = 1.0,
          dancer: str = "library", library: Path | None = None, genre: str = "auto",
          genre_checkpoint: Path | None = None, dance_intensity: float = 0.5, dance_model: Path | None = None,
          dance_steps: int = 50, legs: str = "planted", style: str = "animator", keep: Path | None = None,
@@ -217,7 +217,7 @@ def _control(keep: Path | None, keep_range: list[str] | None, shots: Path | None
 def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | None, director: str,
                     music_offset: float, seed: int, shots_per_minute: float | None = None,
                     intensity: float | None = None, shot_mix: str | None = None, checkpoint: Path | None = None,
-                    steps: int = 50, gw1: float = 1.75, gw2: float = 1.0, force: bool = False,
+                    steps: int | None = None, gw1: float = 1.75, gw2: float = 1.0, force: bool = False,
                     style: str = "animator", keep: Path | None = None, keep_range: list[str] | None = None,
                     shots: Path | None = None) -> str:
     from choreocam.pipelines.camera_direct import camera_generate as run
@@ -235,7 +235,8 @@ def camera_generate(music: Path, motion: Path, output: Path, *, model: Path | No
         learned = learned_camera(checkpoint, seed=seed, steps=steps, gw1=gw1, gw2=gw2)  # checked before any work
     return run(music, motion, output, model=model, config=style_cfg, music_offset=int(music_offset), control=control,
                learned=learned, force=force,
-               label=f"learned camera from {checkpoint}, {steps} DDIM steps, gw1 {gw1:g}, gw2 {gw2:g}, seed {seed}")
+               label=f"learned camera from {checkpoint}, {steps or 'its default'} steps, gw1 {gw1:g}, gw2 {gw2:g}, "
+                     f"seed {seed}")
 
 
 def camera_regenerate(camera: Path, music: Path, motion: Path, output: Path, *, start: str, end: str,

@@ -300,7 +300,8 @@ def film_cmd(
     camera_checkpoint: Annotated[
         Path | None, typer.Option("--camera-checkpoint", help="With --camera model: a `train camera` run.")
     ] = None,
-    steps: Annotated[int, typer.Option("--steps", help="DDIM steps of the learned camera.")] = 50,
+    steps: Annotated[int | None, typer.Option("--steps", help="Steps of the learned camera (default: the "
+                                              "checkpoint's own: 50 DDIM steps, a distilled one fewer).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the dance and the camera.")] = 0,
     shots_per_minute: Annotated[
         float | None, typer.Option("--shots-per-minute", help="Cut rate (default about 17).")
@@ -426,7 +427,8 @@ def camera_generate_cmd(
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="A run of `choreocam train camera`: the learned camera.")
     ] = None,
-    steps: Annotated[int, typer.Option("--steps", help="DDIM steps of the learned camera.")] = 50,
+    steps: Annotated[int | None, typer.Option("--steps", help="Steps of the learned camera (default: the "
+                                              "checkpoint's own: 50 DDIM steps, a distilled one fewer).")] = None,
     gw1: Annotated[float, typer.Option("--gw1", help="Guidance weight on the dance (learned camera).")] = 1.75,
     gw2: Annotated[float, typer.Option("--gw2", help="Guidance weight on the music (learned camera).")] = 1.0,
     music_offset: Annotated[
@@ -644,7 +646,8 @@ def eval_camera_cmd(
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the plots.")] = True,
     checkpoint: Annotated[Path | None, typer.Option("--checkpoint", help="A run of `choreocam train camera`: "
                                                     "generate every piece of the --gt split, then score.")] = None,
-    steps: Annotated[int, typer.Option("--steps", help="DDIM steps (with --checkpoint).")] = 50,
+    steps: Annotated[int | None, typer.Option("--steps", help="Sampling steps with --checkpoint (default: the "
+                                              "checkpoint's own: 50, a distilled one fewer).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Sampling seed (with --checkpoint).")] = 0,
     force: Force = False,
 ) -> None:
@@ -708,6 +711,31 @@ def train_camera_cmd(
     typer.echo(train_camera(data, output, preset=preset, music_features=music_features, devices=devices,
                             precision=precision, max_steps=max_steps, max_minutes=max_minutes,
                             batch_size=batch_size, resume=resume, dry_run=dry_run, seed=seed, preview=preview))
+
+
+@train_app.command("camera-distill")
+def train_camera_distill_cmd(
+    teacher: Annotated[Path, typer.Option("--teacher", help="The `train camera` run to distil.")],
+    data: Annotated[Path, typer.Option("--data", help="The DCM release it was trained on (Train/, Validation/).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Run folder of the student.")],
+    steps: Annotated[int, typer.Option("--steps", help="The student's sampling steps (its default).")] = 4,
+    solver_steps: Annotated[int, typer.Option("--solver-steps", help="The teacher's DDIM solver grid.")] = 50,
+    devices: Annotated[int, typer.Option("--devices", help="Devices (GPUs, or CPU processes); DDP when > 1.")] = 1,
+    precision: Annotated[str, typer.Option("--precision", help="32, bf16 or 16 (mixed).")] = "32",
+    max_steps: Annotated[int | None, typer.Option("--max-steps", help="Stop after this many steps in all.")] = None,
+    max_minutes: Annotated[float | None, typer.Option("--max-minutes", help="Stop after this many minutes.")]
+    = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per device and step.")] = 64,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --output.")] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the data order and noise.")] = 0,
+) -> None:
+    """Distil a camera run into a few-step student that takes the guidance weights as input (one forward per
+    step instead of three): guided consistency distillation (LCM)."""
+    from choreocam.cli.train import train_camera_distill
+
+    typer.echo(train_camera_distill(teacher, data, output, steps=steps, solver_steps=solver_steps, devices=devices,
+                                    precision=precision, max_steps=max_steps, max_minutes=max_minutes,
+                                    batch_size=batch_size, resume=resume, seed=seed))
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913

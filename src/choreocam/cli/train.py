@@ -14,7 +14,7 @@ from typing import Any
 from choreocam.core.errors import MissingDependencyError, UsageError
 from choreocam.training.config import TrainCallback
 
-__all__ = ["CAMERA_PRESETS", "PRECISIONS", "CameraPreview", "train_camera"]
+__all__ = ["CAMERA_PRESETS", "PRECISIONS", "CameraPreview", "train_camera", "train_camera_distill"]
 
 CAMERA_PRESETS = ("paper", "tiny", "lstm", "fact-ar", "lstm-tiny", "fact-ar-tiny")
 _SHOWN_PRESETS = "paper, tiny, lstm, fact-ar (lstm-tiny, fact-ar-tiny for tests)"
@@ -117,3 +117,23 @@ def train_camera(data: Path, out: Path, *, preset: str, music_features: str, dev
     loss = f", last training loss {last['train/loss']:.4f}" if last else ""
     return (f"trained {result.step - result.start_step} steps (now at step {result.step}) in {result.seconds:.0f} s"
             f"{loss}; checkpoint {result.checkpoint}")
+
+
+def train_camera_distill(teacher: Path, data: Path, out: Path, *, steps: int, solver_steps: int, devices: int,
+                         precision: str, max_steps: int | None, max_minutes: float | None, batch_size: int,
+                         resume: bool, seed: int) -> str:
+    from choreocam.training.camera_distill import distill_camera
+
+    if precision not in PRECISIONS:
+        raise UsageError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if not 1 <= steps <= solver_steps:
+        raise UsageError(f"--steps must be in 1..--solver-steps ({solver_steps}), got {steps}")
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    result = distill_camera(teacher, data, out, solver_steps=solver_steps, sample_steps=steps, devices=devices,
+                            precision=PRECISIONS[precision], max_steps=max_steps, max_minutes=max_minutes,
+                            batch_size=batch_size, resume=resume, seed=seed)
+    last = next((r for r in reversed(result.history) if "train/loss" in r), {})
+    loss = f", last distillation loss {last['train/loss']:.4f}" if last else ""
+    return (f"distilled {result.step - result.start_step} steps (now at step {result.step}) in {result.seconds:.0f} s"
+            f"{loss}; student checkpoint {result.checkpoint} (samples in {steps} steps, one forward each: "
+            f"camera generate --checkpoint {out})")

@@ -104,23 +104,31 @@ def _check_same_shape(tensors: Sequence[Tensor], where: str) -> None:
         raise ConfigError(f"{where}: branch predictions must share one shape, got {sorted(shapes)}")
 
 
-def separated_guidance(u: Tensor, p: Tensor, pm: Tensor, *, gw1: float = 1.75, gw2: float = 1.0) -> Tensor:
+def separated_guidance(u: Tensor, p: Tensor, pm: Tensor, *, gw1: float | Tensor = 1.75,
+                       gw2: float | Tensor = 1.0) -> Tensor:
     """Strong–weak condition separation: u + gw1·(p − u) + gw2·(pm − p) (dancecamera3d.md §5.4).
 
     Args:
         u: prediction with both conditions dropped.
         p: prediction with only the strong (first) condition.
         pm: prediction with both conditions.
-        gw1: weight of the strong condition.
-        gw2: weight of the weak condition on top of the strong one.
+        gw1: weight of the strong condition (a number, or a tensor broadcastable to ``u``: per-row weights).
+        gw2: weight of the weak condition on top of the strong one (likewise).
 
     Raises:
         ConfigError: shapes differ or weights not finite.
     """
     _check_same_shape((u, p, pm), "separated_guidance")
-    gw1 = _check_weight(gw1, "gw1", "separated_guidance")
-    gw2 = _check_weight(gw2, "gw2", "separated_guidance")
-    return u + gw1 * (p - u) + gw2 * (pm - p)
+
+    def weight(w: float | Tensor, name: str) -> float | Tensor:
+        if isinstance(w, Tensor):
+            if not bool(torch.isfinite(w).all()):
+                raise ConfigError(f"separated_guidance: {name} must be finite")
+            return w.to(u.dtype)
+        return _check_weight(w, name, "separated_guidance")
+
+    w1, w2 = weight(gw1, "gw1"), weight(gw2, "gw2")
+    return u + w1 * (p - u) + w2 * (pm - p)
 
 
 def classifier_free_guidance(u: Tensor, c: Tensor, *, scale: float) -> Tensor:

@@ -435,4 +435,7 @@ class DiffusersSampler:
         self, model_output: Tensor, t: int, sample: Tensor, *, generator: torch.Generator | None = None
     ) -> StepOutput:
         out = self.scheduler.step(model_output, int(t), sample, generator=generator, **self._step_kwargs)
-        return StepOutput(prev_sample=out.prev_sample, pred_x0=out.pred_original_sample)
+        pred = getattr(out, "pred_original_sample", None)
+        if pred is None:  # LCMScheduler: the consistency function's output
+            pred = out.denoised
+        return StepOutput(prev_sample=out.prev_sample, pred_x0=pred)

@@ -132,6 +132,10 @@ class CameraDenoiserConfig:
     """Base of the sinusoidal timestep embedding ω_k = exp(−k·ln(base)/(d/2 − 1))."""
     layer_norm_eps: float = 1e-5
     """Epsilon of every LayerNorm."""
+    guidance_embedding: bool = False
+    """A guidance-distilled student (``train camera-distill``): the separated-guidance weights (gw1, gw2) are an
+    input, embedded like the timestep and added to the time vector (Meng et al. 2023), and one forward with both
+    conditions gives the guided x̂₀."""
 
     def __post_init__(self) -> None:
         if self.music_features not in MUSIC_FEATURE_DIMS:
@@ -166,6 +170,9 @@ class CameraDenoiserConfig:
             if not (isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
                     and value > 0):
                 raise ConfigError(f"CameraDenoiserConfig.{name} must be a positive finite number, got {value!r}")
+        if not isinstance(self.guidance_embedding, bool):
+            raise ConfigError(f"CameraDenoiserConfig.guidance_embedding must be a bool, "
+                              f"got {self.guidance_embedding!r}")
         if self.rotary_theta <= 1 or self.time_embedding_base <= 1:
             raise ConfigError("CameraDenoiserConfig: rotary_theta and time_embedding_base must be > 1")
 
@@ -233,6 +240,10 @@ def camera_denoiser_preset(
         )
     return dataclasses.replace(CAMERA_DENOISER_PRESETS[name], music_features=music_features,
                                camera_format=camera_format)
+
+
+#: Guidance weights are embedded as sinusoids of ``GUIDANCE_SCALE · w`` (like a timestep: 0 … 3 → 0 … 300).
+GUIDANCE_SCALE = 100.0
 
 
 # -- building blocks ---------------------------------------------------------------------------------
@@ -430,7 +441,8 @@ class FiLMDecoderLayer(nn.Module):
         return h + self._film(self.film3, mish_ct, self.ffn(self.norm3(h)))
 
 
-def film_decode(model: nn.Module, x_t: Tensor, t: Tensor | int, cache: Any, *, name: str) -> Tensor:
+def film_decode(model: nn.Module, x_t: Tensor, t: Tensor | int, cache: Any, *, name: str,
+                extra: Tensor | None = None) -> Tensor:
     """The FiLM decoder pass of EDGE-style denoisers (spec dancecamera3d.md §5.1 steps 7–10, dance.md §6.1).
 
     ``model`` has ``time_mlp``, ``time_cond``, ``time_tokens``, ``memory_norm``, ``rotary``, ``input_proj``,
@@ -449,6 +461,8 @@ def film_decode(model: nn.Module, x_t: Tensor, t: Tensor | int, cache: Any, *, n
     if tuple(t.shape) != (b,):
         raise ConfigError(f"{name}: t must be a scalar or have shape ({b},), got {tuple(t.shape)}")
     th = F.mish(model.time_mlp(sinusoidal_time_embedding(t, c.d_model, base=c.time_embedding_base).to(x_t.dtype)))
+    if extra is not None:  # a (B, time width) vector added to the time vector (a guidance embedding)
+        th = th + extra.to(th.dtype)
     mish_ct = F.mish(model.time_cond(th) + cache.hidden)
     tokens = model.memory_norm(model.time_tokens(th).unflatten(-1, (c.n_time_tokens, c.d_model)))
     tokens_rot = model.rotary(tokens, offset=c.seq_len)
@@ -548,6 +562,30 @@ class CameraDenoiser(nn.Module):
         self.memory_norm = nn.LayerNorm(d, eps=eps)
         self.decoder = nn.ModuleList(FiLMDecoderLayer(c, self.rotary) for _ in range(c.n_decoder_layers))
         self.output_proj = nn.Linear(d, c.camera_dim)
+        if c.guidance_embedding:
+            width = c.time_mlp_mult * d
+            self.guidance_mlp = nn.Sequential(nn.Linear(2 * d, d), nn.Mish(), nn.Linear(d, width))
+            nn.init.zeros_(self.guidance_mlp[-1].weight)  # a new student starts as its teacher's conditional branch
+            nn.init.zeros_(self.guidance_mlp[-1].bias)
+
+    def guidance_vector(self, guidance: Tensor, batch: int) -> Tensor:
+        """(B, 2) or (2,) weights (gw1, gw2) → the (B, time width) vector added to the time vector.
+
+        Raises:
+            ConfigError: the model has no guidance embedding, or a wrong shape.
+        """
+        if not self.config.guidance_embedding:
+            raise ConfigError("CameraDenoiser: this model takes no guidance weights (guidance_embedding is off)")
+        g = torch.as_tensor(guidance, dtype=torch.float32)
+        if g.ndim == 1:
+            g = g.expand(batch, -1)
+        if tuple(g.shape) != (batch, 2):
+            raise ConfigError(f"CameraDenoiser: guidance must be (2,) or ({batch}, 2) weights (gw1, gw2), "
+                              f"got {tuple(g.shape)}")
+        d = self.config.d_model
+        emb = torch.cat([sinusoidal_time_embedding(g[:, 0] * GUIDANCE_SCALE, d),
+                         sinusoidal_time_embedding(g[:, 1] * GUIDANCE_SCALE, d)], dim=-1)
+        return self.guidance_mlp(emb.to(self.output_proj.weight.dtype))
 
     # -- validation ----------------------------------------------------------------------------------
     def _check_seq(self, x: Tensor, width: int, name: str, batch: int | None = None) -> None:
@@ -700,24 +738,32 @@ class CameraDenoiser(nn.Module):
         return self.encode_branches(pose, music, torch.cat([zeros, ones, ones]), torch.cat([zeros, zeros, ones]))
 
     # -- denoising -----------------------------------------------------------------------------------
-    def denoise(self, x_t: Tensor, t: Tensor | int, cache: ConditionCache) -> Tensor:
+    def denoise(self, x_t: Tensor, t: Tensor | int, cache: ConditionCache, guidance: Tensor | None = None) -> Tensor:
         """Predicted clean camera x̂₀ (B, N, camera_dim) from the noisy camera and the condition cache.
 
         Args:
             x_t: (B, N, camera_dim) noisy normalised camera.
             t: (B,) or () integer diffusion timesteps (0-based), or an int for every row.
             cache: :meth:`encode_conditions` of the same batch (B rows).
+            guidance: a guidance-distilled student's weights (gw1, gw2), (2,) or (B, 2); required by such a model.
 
         Raises:
-            ConfigError: wrong shapes.
+            ConfigError: wrong shapes; guidance weights missing for a student or given to another model.
         """
         self._check_seq(x_t, self.config.camera_dim, "x_t", batch=cache.batch_size)
-        return film_decode(self, x_t, t, cache, name="CameraDenoiser")
+        extra = None
+        if self.config.guidance_embedding:
+            if guidance is None:
+                raise ConfigError("CameraDenoiser: a guidance-distilled model needs its guidance weights (gw1, gw2)")
+            extra = self.guidance_vector(guidance.to(x_t.device), x_t.shape[0])
+        elif guidance is not None:
+            raise ConfigError("CameraDenoiser: this model takes no guidance weights (guidance_embedding is off)")
+        return film_decode(self, x_t, t, cache, name="CameraDenoiser", extra=extra)
 
     def forward(self, x_t: Tensor, t: Tensor | int, pose: Tensor, music: Tensor, keep_pose: Tensor | None = None,
-                keep_music: Tensor | None = None) -> Tensor:
-        """``denoise(x_t, t, encode_conditions(pose, music, keep_pose, keep_music))`` → (B, N, camera_dim) x̂₀."""
-        return self.denoise(x_t, t, self.encode_conditions(pose, music, keep_pose, keep_music))
+                keep_music: Tensor | None = None, guidance: Tensor | None = None) -> Tensor:
+        """``denoise(x_t, t, encode_conditions(pose, music, keep_pose, keep_music), guidance)`` → (B, N, C) x̂₀."""
+        return self.denoise(x_t, t, self.encode_conditions(pose, music, keep_pose, keep_music), guidance)
 
 
 # -- the diffusion-loop adapter ----------------------------------------------------------------------

@@ -34,8 +34,8 @@ from choreocam.director.keys import camera_motion, fit_keys
 from choreocam.formats.vmd import VmdMotion
 from choreocam.geometry.camera import CameraPose, mmd_camera_pose, pose_to_mmd_camera
 
-__all__ = ["CameraGenerationOptions", "GeneratedCamera", "KnownCamera", "camera_to_vmd", "finish_camera",
-           "camera_generator", "generate_camera", "known_camera", "replay", "splice_kept"]
+__all__ = ["CameraGenerationOptions", "GeneratedCamera", "KnownCamera", "StudentAdapter", "camera_generator",
+           "camera_to_vmd", "finish_camera", "generate_camera", "known_camera", "replay", "splice_kept"]
 
 WINDOW = 150
 HOP = 75
@@ -54,6 +54,9 @@ class CameraGenerationOptions:
         postprocess: detect cuts and smooth between them (spec §7.2).
         naive: run the three branches as separate passes and re-encode the conditions every step
             (the straightforward implementation, for benchmarks and equality tests).
+        solver_steps: a distilled student's solver grid (its checkpoint's ``sampling.solver_steps``); a student
+            samples with diffusers' LCMScheduler in ``steps`` steps (at most ``solver_steps``), one forward per
+            step with the (ramped) weights as its input; ``eta`` does not apply to it.
     """
 
     steps: int = 50
@@ -64,6 +67,7 @@ class CameraGenerationOptions:
     seed: int = 0
     postprocess: bool = True
     naive: bool = False
+    solver_steps: int = 50
 
     def __post_init__(self) -> None:
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or not 1 <= self.steps <= 1000:
@@ -99,6 +103,26 @@ class _WindowGather:
 
     def finalize(self, x: torch.Tensor) -> torch.Tensor:
         return x
+
+
+class StudentAdapter:
+    """A guidance-distilled camera denoiser as the loop's denoiser: one branch with both conditions, and at each
+    step the separated-guidance weights the teacher would use then (ramped over the first ``ramp`` of the steps)."""
+
+    def __init__(self, model: Any, timesteps: tuple[int, ...], *, gw1: float, gw2: float, ramp: float | None) -> None:
+        from choreocam.diffusion.guidance import guidance_weight
+
+        self.model = model
+        n = len(timesteps)
+        self.weights = {int(t): torch.tensor([guidance_weight(gw1, step_index=k, num_steps=n, ramp=ramp),
+                                              guidance_weight(gw2, step_index=k, num_steps=n, ramp=ramp)])
+                        for k, t in enumerate(timesteps)}
+
+    def encode(self, conditions: Any, keep: Any) -> Any:
+        return self.model.encode_conditions(conditions["dance"], conditions["music"])
+
+    def __call__(self, x_t: torch.Tensor, t: torch.Tensor, cache: Any) -> torch.Tensor:
+        return self.model.denoise(x_t, t, cache, guidance=self.weights[int(t.reshape(-1)[0])])
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,9 +243,23 @@ def generate_camera(
     pose = np.asarray(normalizers.pose.transform(joints.reshape(n, 180)), np.float32)
     cond = {"dance": torch.as_tensor(_windows(pose, starts), dtype=torch.float32),
             "music": torch.as_tensor(_windows(music.astype(np.float32), starts), dtype=torch.float32)}
-    sampler = DDIMSampler(NoiseSchedule.cosine(), eta=options.eta, prediction="x0", clip_sample=1.0)
-    sampler.set_timesteps(int(options.steps))
-    guidance = SeparatedGuidance(strong="dance", weak="music", gw1=options.gw1, gw2=options.gw2, ramp=options.ramp)
+    if cfg.guidance_embedding:  # a distilled student: LCM steps, the weights as its input, one branch
+        from choreocam.diffusion.distill import lcm_scheduler
+        from choreocam.diffusion.samplers import DiffusersSampler
+
+        if int(options.steps) > int(options.solver_steps):
+            raise ConfigError(f"a distilled camera samples in at most its {options.solver_steps} solver steps, "
+                              f"got steps={options.steps}")
+        sampler = DiffusersSampler(lcm_scheduler(NoiseSchedule.cosine(), solver_steps=int(options.solver_steps)))
+        sampler.set_timesteps(int(options.steps))
+        guidance = None
+        adapter: Any = StudentAdapter(model, sampler.timesteps, gw1=options.gw1, gw2=options.gw2, ramp=options.ramp)
+    else:
+        sampler = DDIMSampler(NoiseSchedule.cosine(), eta=options.eta, prediction="x0", clip_sample=1.0)
+        sampler.set_timesteps(int(options.steps))
+        guidance = SeparatedGuidance(strong="dance", weak="music", gw1=options.gw1, gw2=options.gw2,
+                                     ramp=options.ramp)
+        adapter = CameraDenoiserAdapter(model)
     generator = torch.Generator().manual_seed(int(options.seed))
     known_samples = None
     if known is not None:
@@ -241,7 +279,7 @@ def generate_camera(
     model.eval()
     try:
         with torch.no_grad():
-            x0 = sample(CameraDenoiserAdapter(model), sampler, (len(starts), WINDOW, cfg.camera_dim),
+            x0 = sample(adapter, sampler, (len(starts), WINDOW, cfg.camera_dim),
                         generator=generator, conditions=cond, guidance=guidance,
                         inpaint=_Inpaint(_WindowGather(starts), known_samples),
                         callback=callback, condition_cache=not options.naive, batch_branches=not options.naive)

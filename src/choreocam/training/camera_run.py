@@ -11,18 +11,30 @@ import numpy as np
 
 from choreocam.core.paths import PathLike
 
-__all__ = ["learned_camera"]
+__all__ = ["learned_camera", "sampling_options"]
 
 FPS = 30.0
 
 
-def learned_camera(checkpoint: PathLike, *, seed: int, steps: int, gw1: float, gw2: float) -> Any:
+def sampling_options(metadata: dict[str, Any], *, steps: int | None, seed: int, gw1: float = 1.75, gw2: float = 1.0
+                     ) -> Any:
+    """The :class:`~choreocam.pipelines.camera.CameraGenerationOptions` of a checkpoint: ``steps`` None takes its
+    own default (50 DDIM steps; a distilled student its ``sampling.steps`` on its ``sampling.solver_steps`` grid)."""
+    from choreocam.pipelines.camera import CameraGenerationOptions
+
+    sampling = metadata.get("sampling") if isinstance(metadata.get("sampling"), dict) else {}
+    default = int(sampling.get("steps", 50))
+    return CameraGenerationOptions(steps=default if steps is None else int(steps), gw1=gw1, gw2=gw2, seed=seed,
+                                   solver_steps=int(sampling.get("solver_steps", 50)))
+
+
+def learned_camera(checkpoint: PathLike, *, seed: int, steps: int | None, gw1: float, gw2: float) -> Any:
     """Load the learned camera (checked now, before any other work); returns
     ``(song, joints, known=None) → (camera VMD, GeneratedCamera)`` on ``song``'s timeline. ``known`` is a
-    :class:`~choreocam.director.control.KeptCamera`: its spans are in-painted and its keys written as they are."""
+    :class:`~choreocam.director.control.KeptCamera`: its spans are in-painted and its keys written as they are.
+    ``steps`` None: the checkpoint's own default (:func:`sampling_options`)."""
     from choreocam.audio.features import music_features
     from choreocam.pipelines.camera import (
-        CameraGenerationOptions,
         camera_generator,
         camera_to_vmd,
         known_camera,
@@ -30,8 +42,8 @@ def learned_camera(checkpoint: PathLike, *, seed: int, steps: int, gw1: float, g
     )
     from choreocam.training.camera_task import load_camera_model
 
-    options = CameraGenerationOptions(steps=steps, gw1=gw1, gw2=gw2, seed=seed)
-    net, normalizers, _ = load_camera_model(Path(checkpoint))
+    net, normalizers, meta = load_camera_model(Path(checkpoint))
+    options = sampling_options(meta, steps=steps, seed=seed, gw1=gw1, gw2=gw2)
     generate = camera_generator(net, normalizers, postprocess=True, options=options)
 
     def run(song: Any, joints: np.ndarray, known: Any = None) -> tuple[Any, Any]:
