@@ -113,12 +113,15 @@ def test_bad_shots_files_are_one_line_errors(inputs, tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "choreocam-shots", "version": 1,
                                "shots": [{"start": 0, "end": 4}, {"start": 3, "end": 6}]}))
-    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad, "-o", tmp_path / "b.vmd") == 2
+    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad,
+                "-o", tmp_path / "b.vmd") == 2
     err = capsys.readouterr().err
     assert "overlaps the shot at 0–4 s" in err and "bad.json" in err and err.count("\n") == 1
     bad.write_text(json.dumps({"format": "choreocam-shots", "version": 7, "shots": []}))
-    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad, "-o", tmp_path / "b.vmd") == 2
+    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad,
+                "-o", tmp_path / "b.vmd") == 2
     assert "version 7 is not supported" in capsys.readouterr().err
     bad.write_text("{not json")
-    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad, "-o", tmp_path / "b.vmd") == 2
+    assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad,
+                "-o", tmp_path / "b.vmd") == 2
     assert "not a JSON shots file" in capsys.readouterr().err
