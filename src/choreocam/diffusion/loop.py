@@ -245,7 +245,8 @@ def sample(
                 f"{sorted(conditions)}"
             )
     if x_T is None:
-        x = torch.randn(shape, generator=generator, dtype=dtype, device=device)
+        gen_device = generator.device if generator is not None else device  # drawn where the generator lives
+        x = torch.randn(shape, generator=generator, dtype=dtype, device=gen_device).to(device)
     else:
         if tuple(x_T.shape) != shape:
             raise ConfigError(f"sample: x_T has shape {tuple(x_T.shape)}, expected {shape}")

@@ -99,6 +99,8 @@ class _WindowGather:
         self.frame = torch.as_tensor(frame, dtype=torch.long)
 
     def apply(self, x: torch.Tensor, t: int, *, schedule: Any, generator: Any) -> torch.Tensor:
+        if self.win.device != x.device:
+            self.win, self.frame = self.win.to(x.device), self.frame.to(x.device)
         return x[self.win, self.frame]
 
     def finalize(self, x: torch.Tensor) -> torch.Tensor:
@@ -241,8 +243,9 @@ def generate_camera(
     n = joints.shape[0]
     starts = long_windows(max(n, WINDOW), length=WINDOW, hop=HOP)
     pose = np.asarray(normalizers.pose.transform(joints.reshape(n, 180)), np.float32)
-    cond = {"dance": torch.as_tensor(_windows(pose, starts), dtype=torch.float32),
-            "music": torch.as_tensor(_windows(music.astype(np.float32), starts), dtype=torch.float32)}
+    device = next(model.parameters()).device  # the model's device (CPU, or a GPU)
+    cond = {"dance": torch.as_tensor(_windows(pose, starts), dtype=torch.float32, device=device),
+            "music": torch.as_tensor(_windows(music.astype(np.float32), starts), dtype=torch.float32, device=device)}
     if cfg.guidance_embedding:  # a distilled student: LCM steps, the weights as its input, one branch
         from choreocam.diffusion.distill import lcm_scheduler
         from choreocam.diffusion.samplers import DiffusersSampler
@@ -282,10 +285,11 @@ def generate_camera(
             x0 = sample(adapter, sampler, (len(starts), WINDOW, cfg.camera_dim),
                         generator=generator, conditions=cond, guidance=guidance,
                         inpaint=_Inpaint(_WindowGather(starts), known_samples),
-                        callback=callback, condition_cache=not options.naive, batch_branches=not options.naive)
+                        callback=callback, condition_cache=not options.naive, batch_branches=not options.naive,
+                        device=device)
     finally:
         model.train(was_training)
-    blended = blend_windows(x0.numpy().astype(np.float64), starts, max(n, WINDOW))[:n]
+    blended = blend_windows(x0.cpu().numpy().astype(np.float64), starts, max(n, WINDOW))[:n]
     return finish_camera(blended, normalizers, postprocess=options.postprocess)
 
 
