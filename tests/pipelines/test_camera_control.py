@@ -93,12 +93,18 @@ def test_camera_regenerate_changes_nothing_outside_its_span(inputs, tmp_path, ca
                 "--motion", dance, "-o", out) == 0
     assert "directed anew" in capsys.readouterr().out
     src = read_vmd(cam).cameras
-    inside = (src["frame"] > 149) & (src["frame"] < 299)
-    kept_old = src[~inside & (src["frame"] != 149) & (src["frame"] != 299)]
+    after = src[src["frame"] >= 300]
+    first_after = int(after["frame"].min())  # its segment may start at 300 now: its curve is re-eased
+    kept_old = src[(src["frame"] <= 149) | (src["frame"] >= 300)]
     new = read_vmd(out).cameras
     assert len(kept_old) > 5
     for rec in kept_old:
-        assert any(r.tobytes() == rec.tobytes() for r in new[new["frame"] == rec["frame"]])
+        same = new[new["frame"] == rec["frame"]]
+        if int(rec["frame"]) == first_after and first_after != 300:
+            for f in ("target", "rotation", "distance", "fov"):
+                assert any(np.array_equal(r[f], rec[f]) for r in same)
+        else:
+            assert any(r.tobytes() == rec.tobytes() for r in same)
     assert _keys(out, 150, 298) != _keys(cam, 150, 298)
     assert _run("camera", "regenerate", cam, "--from", "5s", "--to", "30s", "--music", song, "--motion", dance,
                 "-o", tmp_path / "z.vmd") == 2
@@ -125,3 +131,19 @@ def test_bad_shots_files_are_one_line_errors(inputs, tmp_path, capsys):
     assert _run("camera", "generate", "--music", song, "--motion", dance, "--shots", bad,
                 "-o", tmp_path / "b.vmd") == 2
     assert "not a JSON shots file" in capsys.readouterr().err
+
+
+def test_film_keeps_a_span_and_writes_its_shot_list(inputs, tmp_path, capsys):
+    song, dance, cam = inputs
+    out = tmp_path / "film"
+    assert _run("film", song, "--dance", dance, "--keep", cam, "--keep-range", "2-6s", "--no-render", "--quiet",
+                "-o", out) == 0
+    capsys.readouterr()
+    report = json.loads((out / "report.json").read_text())
+    assert report["camera"]["kept"]["spans_frames"] == [[60, 179]] and report["camera"]["kept"]["keys_copied"] >= 1
+    doc = json.loads((out / "shots.json").read_text())
+    assert doc["camera"] == "camera.vmd" and any(s.get("kept") for s in doc["shots"])
+    assert _keys(out / "camera.vmd", 61, 178) == _keys(cam, 61, 178)
+    assert _run("film", song, "--dance", dance, "--shots", out / "shots.json", "--no-render", "--quiet", "--force",
+                "-o", out) == 2  # the shot list is an input: never overwritten
+    assert "input" in capsys.readouterr().err
