@@ -99,7 +99,7 @@ def quality(args: argparse.Namespace) -> None:
     from choreocam.training.camera_run import sampling_options
     from choreocam.training.camera_task import load_camera_model
 
-    teacher, norm, tmeta = load_camera_model(args.teacher)
+    teacher, norm, tmeta = load_camera_model(args.teacher, ema=not args.raw_teacher)
     student, snorm, smeta = load_camera_model(args.student)
     pieces = load_eval_pieces(args.data, split=args.split, music=teacher.config.music_features)
     runs = [("teacher", teacher, norm, tmeta, 50)] + [("student", student, snorm, smeta, s) for s in (8, 4, 2)]
@@ -153,6 +153,7 @@ def main() -> None:
     q.add_argument("--data", type=Path, required=True)
     q.add_argument("--split", default="Validation")
     q.add_argument("--plot", type=Path)
+    q.add_argument("--raw-teacher", action="store_true", help="the teacher's raw weights (a short run's EMA lags)")
     args = ap.parse_args()
     (speed if args.what == "speed" else quality)(args)
 

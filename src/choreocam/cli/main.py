@@ -728,6 +728,8 @@ def train_camera_distill_cmd(
     batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per device and step.")] = 64,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --output.")] = False,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the data order and noise.")] = 0,
+    teacher_weights: Annotated[str, typer.Option("--teacher-weights", help="ema (what the teacher samples with) or "
+                                                 "raw (a short run whose EMA lags).")] = "ema",
 ) -> None:
     """Distil a camera run into a few-step student that takes the guidance weights as input (one forward per
     step instead of three): guided consistency distillation (LCM)."""
@@ -735,7 +737,8 @@ def train_camera_distill_cmd(
 
     typer.echo(train_camera_distill(teacher, data, output, steps=steps, solver_steps=solver_steps, devices=devices,
                                     precision=precision, max_steps=max_steps, max_minutes=max_minutes,
-                                    batch_size=batch_size, resume=resume, seed=seed))
+                                    batch_size=batch_size, resume=resume, seed=seed,
+                                    teacher_weights=teacher_weights))
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913

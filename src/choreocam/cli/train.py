@@ -121,7 +121,7 @@ def train_camera(data: Path, out: Path, *, preset: str, music_features: str, dev
 
 def train_camera_distill(teacher: Path, data: Path, out: Path, *, steps: int, solver_steps: int, devices: int,
                          precision: str, max_steps: int | None, max_minutes: float | None, batch_size: int,
-                         resume: bool, seed: int) -> str:
+                         resume: bool, seed: int, teacher_weights: str = "ema") -> str:
     from choreocam.training.camera_distill import distill_camera
 
     if precision not in PRECISIONS:
@@ -131,7 +131,7 @@ def train_camera_distill(teacher: Path, data: Path, out: Path, *, steps: int, so
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     result = distill_camera(teacher, data, out, solver_steps=solver_steps, sample_steps=steps, devices=devices,
                             precision=PRECISIONS[precision], max_steps=max_steps, max_minutes=max_minutes,
-                            batch_size=batch_size, resume=resume, seed=seed)
+                            batch_size=batch_size, resume=resume, seed=seed, teacher_weights=teacher_weights)
     last = next((r for r in reversed(result.history) if "train/loss" in r), {})
     loss = f", last distillation loss {last['train/loss']:.4f}" if last else ""
     return (f"distilled {result.step - result.start_step} steps (now at step {result.step}) in {result.seconds:.0f} s"

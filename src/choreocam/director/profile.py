@@ -351,7 +351,7 @@ def _median_of_bins(dist: dict[str, float] | None, edges: Sequence[float]) -> fl
     lo = [2 * edges[0] - edges[1], *edges]
     hi = [*edges, 2 * edges[-1] - edges[-2]]
     acc = 0.0
-    for (name, share), a, b in zip(dist.items(), lo, hi, strict=True):
+    for share, a, b in zip(dist.values(), lo, hi, strict=True):
         if acc + share >= 0.5 and share > 0:
             return float(a + (b - a) * (0.5 - acc) / share)
         acc += share

@@ -204,9 +204,11 @@ def teacher_info(path: Path, metadata: Mapping[str, Any]) -> dict[str, Any]:
 def distill_camera(teacher_run: Path, data: Path, out: Path, *, solver_steps: int = 50, sample_steps: int = 4,
                    devices: int = 1, precision: str = "32", max_steps: int | None = None,
                    max_minutes: float | None = None, batch_size: int = 64, resume: bool = False, seed: int = 0,
-                   lr: float | None = None) -> Any:
+                   lr: float | None = None, teacher_weights: str = "ema") -> Any:
     """Distil a ``train camera`` run on a DCM release (its Train split, normalised with the teacher's normalisers;
     its Validation split for the validation loss when there is one) with :func:`choreocam.training.engine.fit`.
+    ``teacher_weights``: ``"ema"`` (what the teacher samples with) or ``"raw"`` (a short teacher run whose EMA has
+    not caught up yet). The student's own EMA uses decay 0.999 with warm-up (a distillation is short).
 
     Returns:
         The engine's :class:`~choreocam.training.engine.TrainResult`.
@@ -223,7 +225,9 @@ def distill_camera(teacher_run: Path, data: Path, out: Path, *, solver_steps: in
 
     if max_steps is None and max_minutes is None:
         raise UsageError("give --max-steps or --max-minutes (distillation has no natural end)")
-    teacher, normalizers, meta = load_camera_denoiser(Path(teacher_run))
+    if teacher_weights not in ("ema", "raw"):
+        raise UsageError(f"--teacher-weights must be ema or raw, got {teacher_weights!r}")
+    teacher, normalizers, meta = load_camera_denoiser(Path(teacher_run), ema=teacher_weights == "ema")
     music = teacher.config.music_features
     train = DcmWindowDataset(data, split="Train", music=music, normalizers=normalizers)
     try:
@@ -232,9 +236,10 @@ def distill_camera(teacher_run: Path, data: Path, out: Path, *, solver_steps: in
         val = None
     task = CameraDistillTask(teacher, normalizers, CameraDistillConfig(solver_steps=solver_steps,
                                                                        sample_steps=sample_steps),
-                             teacher_info=teacher_info(Path(teacher_run), meta))
+                             teacher_info={**teacher_info(Path(teacher_run), meta), "weights": teacher_weights})
     base = TrainConfig()
     cfg = dataclasses.replace(base, devices=devices, precision=precision, max_steps=max_steps,
-                              max_minutes=max_minutes, batch_size=batch_size, seed=seed,
+                              max_minutes=max_minutes, batch_size=batch_size, seed=seed, ema_decay=0.999,
+                              ema_warmup=True,
                               **({"lr": lr} if lr is not None else {}))
     return fit(task, train, val, cfg, Path(out), resume=resume)
