@@ -102,7 +102,8 @@ def quality(args: argparse.Namespace) -> None:
     teacher, norm, tmeta = load_camera_model(args.teacher, ema=not args.raw_teacher)
     student, snorm, smeta = load_camera_model(args.student)
     pieces = load_eval_pieces(args.data, split=args.split, music=teacher.config.music_features)
-    runs = [("teacher", teacher, norm, tmeta, 50)] + [("student", student, snorm, smeta, s) for s in (8, 4, 2)]
+    runs = [("teacher", teacher, norm, tmeta, 50)] + [("student", student, snorm, smeta, s) for s in (8, 4, 2)] \
+        + [("teacher, fewer DDIM steps", teacher, norm, tmeta, s) for s in (8, 4, 2)]
     reports = []
     for label, model, nm, meta, steps in runs:
         t0 = time.perf_counter()
@@ -110,6 +111,9 @@ def quality(args: argparse.Namespace) -> None:
         name = f"{label} {steps} steps"
         rep = evaluate_camera_model(gen, pieces, label=name)
         reports.append((label, steps, {k: rep.rows[name].get(k) for k in rep.columns}, time.perf_counter() - t0))
+        gt = next((r for r in rep.rows if r != name), None)
+    if gt is not None:
+        reports.append(("ground truth", "-", {k: rep.rows[gt].get(k) for k in rep.columns}, 0.0))
     names = [k for k in reports[0][2] if isinstance(reports[0][2][k], float | int)]
     print(f"# {len(pieces)} {args.split} pieces of {args.data}")
     print("| model | steps | seconds | " + " | ".join(names) + " |")
@@ -118,8 +122,12 @@ def quality(args: argparse.Namespace) -> None:
     for label, steps, vals, sec in reports:
         cells = []
         for k in names:
+            if vals[k] is None:
+                cells.append("–")
+                continue
             v = float(vals[k])
-            rel = "" if label == "teacher" or not base[k] else f" ({100 * (v - base[k]) / abs(base[k]):+.0f} %)"
+            rel = "" if label in ("teacher", "ground truth") or not base[k] \
+                else f" ({100 * (v - base[k]) / abs(base[k]):+.0f} %)"
             cells.append(f"{v:.3f}{rel}")
         print(f"| {label} | {steps} | {sec:.0f} | " + " | ".join(cells) + " |")
     if args.plot:
@@ -130,7 +138,8 @@ def quality(args: argparse.Namespace) -> None:
 
         fig, axes = plt.subplots(1, len(names), figsize=(3 * len(names), 2.6))
         for ax, k in zip(np.atleast_1d(axes), names, strict=True):
-            ax.plot([2, 4, 8], [float(r[2][k]) for r in reports[:0:-1]], "o-", label="student")
+            ax.plot([8, 4, 2], [float(r[2][k]) for r in reports[1:4]], "o-", label="student")
+            ax.plot([8, 4, 2], [float(r[2][k]) for r in reports[4:7]], "s:", label="teacher, DDIM")
             ax.axhline(float(base[k]), color="k", ls="--", label="teacher, 50 steps")
             ax.set_title(k)
             ax.set_xlabel("steps")
