@@ -112,17 +112,17 @@ def train(fold: str, work: Path, minutes: float, retrain: bool) -> Path:
 
 
 def _run_facts(run: Path) -> tuple[int, float]:
-    """(steps, training minutes) of a run: its checkpoint step and the log's wall time."""
+    """(steps, training minutes) of a run: its checkpoint step and the log's wall time (summed over sessions)."""
     from choreocam.training.engine import read_checkpoint
 
     step = read_checkpoint(run).step
-    minutes = float("nan")
+    seconds = []
     log = run.parent / f"{run.name}.log"
     text = log.read_text() if log.is_file() else ""
-    for line in text.splitlines():
+    for line in text.splitlines():  # one line per session (a resumed run has several)
         if line.startswith("trained ") and " in " in line:
-            minutes = float(line.split(" in ")[1].split(" s")[0]) / 60.0
-    return step, minutes
+            seconds.append(float(line.split(" in ")[1].split(" s")[0]))
+    return step, sum(seconds) / 60.0 if seconds else float("nan")
 
 
 def evaluate_fold(fold: str, manifest: dict, model: Path, run: Path, work: Path, steps: int) -> dict:
