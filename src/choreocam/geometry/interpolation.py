@@ -131,16 +131,8 @@ def bezier_ease(x: np.ndarray, curves: np.ndarray) -> np.ndarray:
     if not need.any():
         return out
     cc = c[need].astype(np.float64) / 127.0
-    xs = x[need]
-    x1, x2 = cc[:, 0], cc[:, 1]
-    lo = np.zeros(xs.shape)
-    hi = np.ones(xs.shape)
-    for _ in range(_BISECTION_STEPS):  # Bx is monotone for control points in [0, 1]
-        mid = 0.5 * (lo + hi)
-        below = _bezier_x(mid, x1, x2) < xs
-        lo = np.where(below, mid, lo)
-        hi = np.where(below, hi, mid)
-    out[need] = _bezier_x(0.5 * (lo + hi), cc[:, 2], cc[:, 3])  # same polynomial with the y coordinates
+    s = _bezier_t(x[need], cc[:, 0], cc[:, 1])  # Bx is monotone for control points in [0, 1]
+    out[need] = _bezier_x(s, cc[:, 2], cc[:, 3])  # same polynomial with the y coordinates
     return out
 
 
