@@ -157,7 +157,7 @@ def film(song: Path, out_dir: Path, *, dance: Path | None, model: Path | None, m
          camera_checkpoint: Path | None = None, steps: int | None = None, gw1: float = 1.75, gw2: float = 1.0,
          dancer: str = "library", library: Path | None = None, genre: str = "auto",
          genre_checkpoint: Path | None = None, dance_intensity: float = 0.5, dance_model: Path | None = None,
-         dance_steps: int = 50, legs: str = "planted", style: str = "animator", keep: Path | None = None,
+         dance_steps: int | None = None, legs: str = "planted", style: str = "animator", keep: Path | None = None,
          keep_range: list[str] | None = None, shots: Path | None = None) -> str:
     from choreocam.pipelines.film import film as run
 

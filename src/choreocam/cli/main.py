@@ -741,6 +741,36 @@ def train_camera_distill_cmd(
                                     teacher_weights=teacher_weights))
 
 
+@train_app.command("dance-distill")
+def train_dance_distill_cmd(
+    teacher: Annotated[Path, typer.Option("--teacher", help="The `train dance` run to distil (latent or EDGE).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Run folder of the student.")],
+    data: Annotated[Path | None, typer.Option("--data", help="The dataset (default: the one the teacher was "
+                                              "trained on).")] = None,
+    steps: Annotated[int, typer.Option("--steps", help="The student's sampling steps (its default).")] = 4,
+    solver_steps: Annotated[int, typer.Option("--solver-steps", help="The teacher's DDIM solver grid.")] = 50,
+    devices: Annotated[int, typer.Option("--devices", help="Devices (GPUs, or CPU processes); DDP when > 1.")] = 1,
+    precision: Annotated[str, typer.Option("--precision", help="32, bf16 or 16 (mixed).")] = "32",
+    max_steps: Annotated[int | None, typer.Option("--max-steps", help="Stop after this many steps in all.")] = None,
+    max_minutes: Annotated[float | None, typer.Option("--max-minutes", help="Stop after this many minutes.")]
+    = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per device and step.")] = 64,
+    lr: Annotated[float | None, typer.Option("--lr", help="Learning rate (default: the teacher's recipe).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --output.")] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the data order and noise.")] = 0,
+    teacher_weights: Annotated[str, typer.Option("--teacher-weights", help="ema (what the teacher samples with) or "
+                                                 "raw (a short run whose EMA lags).")] = "ema",
+) -> None:
+    """Distil a dance run (EnchantDance's latent model or EDGE) into a few-step student that takes the guidance
+    weight as input (one forward per step instead of two): guided consistency distillation (LCM)."""
+    from choreocam.training.dance_distill import distill_dance
+
+    typer.echo(distill_dance(teacher, output, data=data, solver_steps=solver_steps, sample_steps=steps,
+                             devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
+                             batch_size=batch_size, resume=resume, seed=seed, lr=lr,
+                             teacher_weights=teacher_weights))
+
+
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913
                  batch_size, resume, dry_run, seed, latent_tokens=None, latent_layout=None, prediction=None, lr=None):
     from choreocam.training.dance_run import train_dance
@@ -814,7 +844,8 @@ def dance_generate_cmd(
     = None,
     seconds: Annotated[float | None, typer.Option("--seconds", help="Only the first S seconds.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the sampling.")] = 0,
-    steps: Annotated[int, typer.Option("--steps", help="DDIM steps.")] = 50,
+    steps: Annotated[int | None, typer.Option("--steps", help="Sampling steps (default: the checkpoint's own: 50 "
+                                              "DDIM steps, a distilled one fewer).")] = None,
     guidance: Annotated[float | None, typer.Option("--guidance", help="Guidance weight (default per model).")]
     = None,
     model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD to retarget a .vmd onto.")] = None,

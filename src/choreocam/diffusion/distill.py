@@ -116,12 +116,21 @@ def boundary_scalings(t: Tensor, *, like: Tensor | None = None) -> tuple[Tensor,
     return c_skip, c_out
 
 
-def lcm_scheduler(schedule: NoiseSchedule, *, solver_steps: int, clip: float | None = 1.0):  # noqa: ANN201
-    """diffusers' ``LCMScheduler`` on ``schedule``'s betas, for an x₀ (``"sample"``) student distilled on
-    ``solver_steps`` solver steps; ``clip`` clamps x̂₀ to ±clip (None: no clamp)."""
+def lcm_scheduler(schedule: NoiseSchedule, *, solver_steps: int, clip: float | None = 1.0,  # noqa: ANN201
+                  prediction: str = "x0"):
+    """diffusers' ``LCMScheduler`` on ``schedule``'s betas, for a student distilled on ``solver_steps`` solver
+    steps that predicts ``prediction`` (``"x0"``, ``"eps"`` or ``"v"``, its teacher's parameterization); ``clip``
+    clamps x̂₀ to ±clip (None: no clamp).
+
+    Raises:
+        ConfigError: an unknown prediction.
+    """
     from diffusers import LCMScheduler
 
+    from choreocam.diffusion.parameterization import DIFFUSERS_PREDICTION, check_prediction
+
+    kind = DIFFUSERS_PREDICTION[check_prediction(prediction, "lcm_scheduler")]
     return LCMScheduler(num_train_timesteps=schedule.num_train_timesteps, trained_betas=schedule.betas.numpy(),
-                        original_inference_steps=int(solver_steps), prediction_type="sample",
+                        original_inference_steps=int(solver_steps), prediction_type=kind,
                         clip_sample=clip is not None, clip_sample_range=float(clip or 1.0), set_alpha_to_one=True,
                         timestep_scaling=TIMESTEP_SCALING)

@@ -417,6 +417,13 @@ class DiffusersSampler:
         self.timesteps: tuple[int, ...] = ()
         self._prev: dict[int, int] = {}
 
+    @property
+    def prediction(self) -> str | None:
+        """What the model outputs in choreocam's names (``"eps"``, ``"x0"``, ``"v"``), from the scheduler's
+        ``prediction_type`` (None when it has none or another)."""
+        kind = getattr(getattr(self.scheduler, "config", None), "prediction_type", None)
+        return {v: k for k, v in DIFFUSERS_PREDICTION.items()}.get(kind)
+
     def set_timesteps(self, num_steps: int) -> None:
         """Calls the scheduler's ``set_timesteps`` and mirrors its timesteps as ints."""
         if isinstance(num_steps, bool) or not isinstance(num_steps, int) or num_steps < 1:

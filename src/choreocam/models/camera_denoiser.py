@@ -77,6 +77,8 @@ __all__ = [
     "RotaryEmbedding",
     "WindowFlops",
     "camera_denoiser_preset",
+    "embed_guidance",
+    "guidance_mlp",
     "film_decode",
     "flops_per_window",
     "sinusoidal_time_embedding",
@@ -259,6 +261,39 @@ def sinusoidal_time_embedding(t: Tensor, dim: int, *, base: float = 10000.0) -> 
     omega = torch.exp(k * (-math.log(base) / (half - 1)))
     arg = t.to(torch.float32)[:, None] * omega[None, :]
     return torch.cat([arg.sin(), arg.cos()], dim=-1)
+
+
+def guidance_mlp(d: int, width: int, *, n_weights: int = 1) -> nn.Sequential:
+    """The guidance embedding of a distilled student: ``n_weights`` sinusoids of width ``d`` → ``width``, its last
+    layer at zero (a new student starts as its teacher's conditional branch)."""
+    mlp = nn.Sequential(nn.Linear(n_weights * d, d), nn.Mish(), nn.Linear(d, width))
+    nn.init.zeros_(mlp[-1].weight)
+    nn.init.zeros_(mlp[-1].bias)
+    return mlp
+
+
+def embed_guidance(mlp: nn.Module, guidance: Tensor | float, batch: int, d: int, *, name: str,
+                   dtype: torch.dtype, n_weights: int = 1) -> Tensor:
+    """Guidance weights — a number (one weight), ``(n_weights,)``, ``(B,)`` (one weight) or ``(B, n_weights)`` —
+    through :func:`guidance_mlp`'s ``mlp``: the ``(B, width)`` vector added to the time vector; each weight w is
+    embedded as the sinusoids of ``GUIDANCE_SCALE · w``.
+
+    Raises:
+        ConfigError: a shape that is none of those.
+    """
+    g = torch.as_tensor(guidance, dtype=torch.float32)
+    if g.ndim == 0 and n_weights == 1:
+        g = g.reshape(1, 1).expand(batch, 1)
+    elif g.ndim == 1 and g.shape[0] == n_weights:
+        g = g.reshape(1, n_weights).expand(batch, n_weights)
+    elif g.ndim == 1 and n_weights == 1 and g.shape[0] == batch:
+        g = g.reshape(batch, 1)
+    if tuple(g.shape) != (batch, n_weights):
+        raise ConfigError(f"{name}: guidance must be {n_weights} weight(s) per row, ({n_weights},) or "
+                          f"({batch}, {n_weights}), got shape {tuple(g.shape)}")
+    dev = next(mlp.parameters()).device
+    emb = torch.cat([sinusoidal_time_embedding(g[:, k].to(dev) * GUIDANCE_SCALE, d) for k in range(n_weights)], dim=-1)
+    return mlp(emb.to(dtype))
 
 
 class RotaryEmbedding(nn.Module):
@@ -563,10 +598,7 @@ class CameraDenoiser(nn.Module):
         self.decoder = nn.ModuleList(FiLMDecoderLayer(c, self.rotary) for _ in range(c.n_decoder_layers))
         self.output_proj = nn.Linear(d, c.camera_dim)
         if c.guidance_embedding:
-            width = c.time_mlp_mult * d
-            self.guidance_mlp = nn.Sequential(nn.Linear(2 * d, d), nn.Mish(), nn.Linear(d, width))
-            nn.init.zeros_(self.guidance_mlp[-1].weight)  # a new student starts as its teacher's conditional branch
-            nn.init.zeros_(self.guidance_mlp[-1].bias)
+            self.guidance_mlp = guidance_mlp(d, c.time_mlp_mult * d, n_weights=2)
 
     def guidance_vector(self, guidance: Tensor, batch: int) -> Tensor:
         """(B, 2) or (2,) weights (gw1, gw2) → the (B, time width) vector added to the time vector.
@@ -576,16 +608,8 @@ class CameraDenoiser(nn.Module):
         """
         if not self.config.guidance_embedding:
             raise ConfigError("CameraDenoiser: this model takes no guidance weights (guidance_embedding is off)")
-        g = torch.as_tensor(guidance, dtype=torch.float32)
-        if g.ndim == 1:
-            g = g.expand(batch, -1)
-        if tuple(g.shape) != (batch, 2):
-            raise ConfigError(f"CameraDenoiser: guidance must be (2,) or ({batch}, 2) weights (gw1, gw2), "
-                              f"got {tuple(g.shape)}")
-        d = self.config.d_model
-        emb = torch.cat([sinusoidal_time_embedding(g[:, 0] * GUIDANCE_SCALE, d),
-                         sinusoidal_time_embedding(g[:, 1] * GUIDANCE_SCALE, d)], dim=-1)
-        return self.guidance_mlp(emb.to(self.output_proj.weight.dtype))
+        return embed_guidance(self.guidance_mlp, guidance, batch, self.config.d_model, name="CameraDenoiser",
+                              dtype=self.output_proj.weight.dtype, n_weights=2)
 
     # -- validation ----------------------------------------------------------------------------------
     def _check_seq(self, x: Tensor, width: int, name: str, batch: int | None = None) -> None:

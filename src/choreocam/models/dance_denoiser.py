@@ -60,6 +60,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from choreocam.core.errors import ConfigError, FormatError
+from choreocam.models.camera_denoiser import embed_guidance, guidance_mlp
 
 __all__ = [
     "LATENT_DENOISER_PRESETS",
@@ -138,6 +139,11 @@ class LatentDenoiserConfig:
     """With ``latent_frames`` (our option): each latent token also gets the mean of the music tokens of its own
     segment (frames t with ``⌊t·L/T⌋ = k``) added to its input, a direct frame-aligned path from the music to the
     latent token that has to follow it (attention alone must first learn to find those frames)."""
+    guidance_embedding: bool = False
+    """A guidance-distilled student (``train dance-distill``): the classifier-free guidance weight w is an input,
+    embedded like a timestep and added to the time token (Meng et al. 2023); one forward with the music (and
+    genre) gives what the teacher's guided two-branch prediction would. Needs ``cfg_null`` (a teacher without null
+    embeddings has no guidance to distil)."""
     max_positions: int = 5000
     """Rows of the precomputed sinusoidal position table (longer sequences are computed on the fly)."""
     layer_norm_eps: float = 1e-5
@@ -161,11 +167,14 @@ class LatentDenoiserConfig:
             raise ConfigError("LatentDenoiserConfig: latent_music needs a time-local latent (latent_frames > 0)")
         if isinstance(self.n_genres, bool) or not isinstance(self.n_genres, int) or self.n_genres < 0:
             raise ConfigError(f"LatentDenoiserConfig.n_genres must be an integer >= 0, got {self.n_genres!r}")
-        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm", "latent_music"):
+        for flag in ("music_encoder", "cfg_null", "short_unconditional", "norm_first", "music_norm", "latent_music",
+                     "guidance_embedding"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"LatentDenoiserConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         if self.n_genres and not self.music_encoder:
             raise ConfigError("LatentDenoiserConfig: the genre condition needs the music encoder (music_encoder=True)")
+        if self.guidance_embedding and not self.cfg_null:
+            raise ConfigError("LatentDenoiserConfig: guidance_embedding needs the null embeddings (cfg_null=True)")
         if self.short_unconditional and not self.cfg_null:
             raise ConfigError("LatentDenoiserConfig: short_unconditional needs the null embeddings (cfg_null=True)")
         if self.music_encoder and not self.cfg_null:
@@ -367,6 +376,8 @@ class LatentDenoiser(nn.Module):
             nn.TransformerEncoderLayer(d, c.n_heads, c.ffn_dim, c.dropout, activation="gelu", layer_norm_eps=eps,
                                        batch_first=True, norm_first=c.norm_first)
             for _ in range(c.n_layers))
+        if c.guidance_embedding:
+            self.guidance_mlp = guidance_mlp(d, d)
         if c.music_norm:  # NaN until set_music_stats: a model that was never given statistics refuses to run
             self.register_buffer("music_mean", torch.full((c.music_dim,), math.nan))
             self.register_buffer("music_std", torch.full((c.music_dim,), math.nan))
@@ -563,16 +574,19 @@ class LatentDenoiser(nn.Module):
         return enc.index_select(0, order)
 
     # -- denoising -----------------------------------------------------------------------------------
-    def denoise(self, z_t: Tensor, t: Tensor | int, cache: MusicCache) -> Tensor:
-        """Predicted noise ε̂ ``(N, L, d)`` of the noisy latents given the music cache.
+    def denoise(self, z_t: Tensor, t: Tensor | int, cache: MusicCache,
+                guidance: Tensor | float | None = None) -> Tensor:
+        """The prediction ``(N, L, d)`` (ε̂, v̂ or ẑ₀ by ``config.prediction``) of the noisy latents given the cache.
 
         Args:
             z_t: ``(N, L, d)`` noisy latents.
             t: ``(N,)`` or scalar integer timesteps (0-based), or an int.
             cache: :meth:`encode_conditions` of the same N rows.
+            guidance: a guidance-distilled student's weight w (a number, ``(N,)`` or ``(N, 1)``); required by such
+                a model, refused by any other.
 
         Raises:
-            ConfigError: wrong shapes.
+            ConfigError: wrong shapes; the weight missing for a student or given to another model.
         """
         c = self.config
         n_rows = cache.batch_size
@@ -587,6 +601,13 @@ class LatentDenoiser(nn.Module):
             raise ConfigError(f"LatentDenoiser: t must be a scalar or have shape ({n_rows},), got {tuple(t.shape)}")
         time = self.time_mlp(timestep_embedding_cos_sin(t, c.time_embed_dim).to(z_t.dtype))[:, None, :]
         head = torch.cat([z_t, time], dim=1) + self._head_positions().to(z_t.dtype)
+        if c.guidance_embedding:  # added to the latent and time tokens alike (the output is read off the latents)
+            if guidance is None:
+                raise ConfigError("LatentDenoiser: a guidance-distilled model needs its guidance weight w")
+            head = head + embed_guidance(self.guidance_mlp, guidance, n_rows, c.d_model, name="LatentDenoiser",
+                                         dtype=z_t.dtype)[:, None, :]
+        elif guidance is not None:
+            raise ConfigError("LatentDenoiser: this model takes no guidance weight (guidance_embedding is off)")
         short = None if cache.short is None else cache.short.to(z_t.device)
         if short is None or not bool(short.any()):
             return self._stack(self._sequence(head, cache.tokens.to(z_t.dtype)))

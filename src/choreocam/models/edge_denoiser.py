@@ -45,7 +45,9 @@ from choreocam.models.camera_denoiser import (
     MusicFeatureKind,
     RotaryEmbedding,
     RotaryEncoderLayer,
+    embed_guidance,
     film_decode,
+    guidance_mlp,
 )
 
 __all__ = [
@@ -94,8 +96,14 @@ class EdgeDenoiserConfig:
     """Base of the sinusoidal timestep embedding."""
     layer_norm_eps: float = 1e-5
     """Epsilon of every LayerNorm."""
+    guidance_embedding: bool = False
+    """A guidance-distilled student (``train dance-distill``): the classifier-free guidance weight w is an input,
+    embedded like the timestep and added to the time vector (Meng et al. 2023); one forward with the music gives
+    the guided x̂₀."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.guidance_embedding, bool):
+            raise ConfigError(f"EdgeDenoiserConfig.guidance_embedding must be a bool, got {self.guidance_embedding!r}")
         if self.music_features not in MUSIC_FEATURE_DIMS:
             raise ConfigError(f"EdgeDenoiserConfig.music_features must be one of {', '.join(MUSIC_FEATURE_DIMS)}, "
                               f"got {self.music_features!r}")
@@ -226,6 +234,20 @@ class EdgeDenoiser(nn.Module):
         self.memory_norm = nn.LayerNorm(d, eps=eps)
         self.decoder = nn.ModuleList(FiLMDecoderLayer(blocks, self.rotary) for _ in range(c.n_decoder_layers))
         self.output_proj = nn.Linear(d, c.motion_dim)
+        if c.guidance_embedding:
+            self.guidance_mlp = guidance_mlp(d, c.time_mlp_mult * d)
+
+    def guidance_vector(self, guidance: Tensor | float, batch: int) -> Tensor:
+        """The guidance weight w — a number, ``(B,)`` or ``(B, 1)`` — as the ``(B, time width)`` vector added to the
+        time vector.
+
+        Raises:
+            ConfigError: the model has no guidance embedding, or a wrong shape.
+        """
+        if not self.config.guidance_embedding:
+            raise ConfigError("EdgeDenoiser: this model takes no guidance weight (guidance_embedding is off)")
+        return embed_guidance(self.guidance_mlp, guidance, batch, self.config.d_model, name="EdgeDenoiser",
+                              dtype=self.output_proj.weight.dtype)
 
     def _check_seq(self, x: Tensor, width: int, name: str, batch: int | None = None) -> None:
         n = self.config.seq_len
@@ -298,19 +320,29 @@ class EdgeDenoiser(nn.Module):
         order[rest] = torch.arange(rest.shape[0], device=dev)
         return cat.index_select(order)
 
-    def denoise(self, x_t: Tensor, t: Tensor | int, cache: EdgeConditionCache) -> Tensor:
+    def denoise(self, x_t: Tensor, t: Tensor | int, cache: EdgeConditionCache,
+                guidance: Tensor | float | None = None) -> Tensor:
         """Predicted clean motion x̂₀ ``(B, N, motion_dim)``.
 
         Args:
             x_t: ``(B, N, motion_dim)`` noisy normalised motion.
             t: ``(B,)`` / scalar integer timesteps, or an int.
             cache: :meth:`encode_conditions` of the same rows.
+            guidance: a guidance-distilled student's weight w (a number, ``(B,)`` or ``(B, 1)``); required by such a
+                model, refused by any other.
 
         Raises:
-            ConfigError: wrong shapes.
+            ConfigError: wrong shapes; the weight missing for a student or given to another model.
         """
         self._check_seq(x_t, self.config.motion_dim, "x_t", batch=cache.batch_size)
-        return film_decode(self, x_t, t, cache, name="EdgeDenoiser")
+        extra = None
+        if self.config.guidance_embedding:
+            if guidance is None:
+                raise ConfigError("EdgeDenoiser: a guidance-distilled model needs its guidance weight w")
+            extra = self.guidance_vector(guidance, x_t.shape[0])
+        elif guidance is not None:
+            raise ConfigError("EdgeDenoiser: this model takes no guidance weight (guidance_embedding is off)")
+        return film_decode(self, x_t, t, cache, name="EdgeDenoiser", extra=extra)
 
     def forward(self, x_t: Tensor, t: Tensor | int, music: Tensor, keep_music: Tensor | None = None) -> Tensor:
         """``denoise(x_t, t, encode_conditions(music, keep_music))``."""

@@ -145,6 +145,11 @@ class DanceGenerationOptions:
             last 10 % of the steps (5 of 50), measured best per cost (see the module docstring).
         max_batch: most rows (windows × guidance branches) per network forward pass and per VAE call; more are
             run in chunks of the same sampling batch (same result, bounded memory).
+        solver_steps: a distilled student's solver grid (its checkpoint's ``sampling.solver_steps``). A student
+            (``guidance_embedding``) samples with diffusers' ``LCMScheduler`` in ``steps`` steps (at most
+            ``solver_steps``), one forward per step with the guidance weight (ramped as the teacher's) as an
+            input; the overlap in-painting and the edit constraints apply after each step as with the teacher;
+            ``eta`` does not apply (LCM re-noises each step).
     """
 
     steps: int = 50
@@ -159,6 +164,7 @@ class DanceGenerationOptions:
     inpaint_until: float = 1.0
     inpaint_from: float = 0.9
     max_batch: int = 64
+    solver_steps: int = 50
 
     def __post_init__(self) -> None:
         _int_in(self.steps, "DanceGenerationOptions.steps", 1, 1000)
@@ -187,6 +193,7 @@ class DanceGenerationOptions:
         if not 0 <= _real(self.inpaint_from, "DanceGenerationOptions.inpaint_from") <= 1:
             raise ConfigError(f"DanceGenerationOptions.inpaint_from must be in [0, 1], got {self.inpaint_from!r}")
         _int_in(self.max_batch, "DanceGenerationOptions.max_batch", 1)
+        _int_in(self.solver_steps, "DanceGenerationOptions.solver_steps", 2, 1000)
 
 
 @dataclass(frozen=True, eq=False)
@@ -414,6 +421,38 @@ class _Chunked:
         return torch.cat(outs)
 
 
+class _Student:
+    """A guidance-distilled dance denoiser as the loop's denoiser: one branch with every condition, and at each step
+    the weight the teacher's guidance would use then (ramped over the first ``ramp`` of the steps)."""
+
+    def __init__(self, inner: Any, timesteps: tuple[int, ...], *, weight: float, ramp: float | None) -> None:
+        from choreocam.diffusion.guidance import guidance_weight
+
+        self.inner, n = inner, len(timesteps)
+        self.weights = {int(t): guidance_weight(weight, step_index=k, num_steps=n, ramp=ramp)
+                        for k, t in enumerate(timesteps)}
+
+    def encode(self, conditions: Mapping[str, Tensor], keep: Mapping[str, Tensor]) -> Any:
+        return self.inner.encode(conditions, keep)
+
+    def __call__(self, x_t: Tensor, t: Tensor, cache: Any) -> Tensor:
+        return self.inner.model.denoise(x_t, t, cache, guidance=self.weights[int(t.reshape(-1)[0])])
+
+
+def _lcm_sampler(schedule: NoiseSchedule, options: DanceGenerationOptions, *, clip: float | None,
+                 prediction: str) -> Any:
+    from choreocam.diffusion.distill import lcm_scheduler
+    from choreocam.diffusion.samplers import DiffusersSampler
+
+    if options.steps > options.solver_steps:
+        raise ConfigError(f"a distilled dance model samples in at most its {options.solver_steps} solver steps, "
+                          f"got steps={options.steps}")
+    sampler = DiffusersSampler(lcm_scheduler(schedule, solver_steps=options.solver_steps, clip=clip,
+                                             prediction=prediction))
+    sampler.set_timesteps(options.steps)
+    return sampler
+
+
 def _in_chunks(fn: Callable[..., Any], x: Tensor, rows: int, *args: Any) -> Tensor:
     """``fn(x)`` (first output) over chunks of ``rows`` rows, concatenated."""
     outs = []
@@ -447,15 +486,20 @@ class _EdgeFamily:
         b = job.music.shape[0]
         w = 2.0 if o.guidance is None else float(o.guidance)
         ramp = _ramp(o, 0.5)
-        guidance = None if w == 1.0 and ramp is None else ClassifierFreeGuidance(("music",), scale=w, ramp=ramp)
-        sampler = DDIMSampler(NoiseSchedule.cosine(1000), eta=1.0 if o.eta is None else o.eta, prediction="x0",
-                              clip_sample=1.0, spacing="reference")
-        sampler.set_timesteps(o.steps)
+        denoiser: Any = EdgeDenoiserAdapter(self.model)
+        if c.guidance_embedding:  # a distilled student: LCM, the weight as an input
+            sampler: Any = _lcm_sampler(NoiseSchedule.cosine(1000), o, clip=1.0, prediction="x0")
+            denoiser, guidance = _Student(denoiser, sampler.timesteps, weight=w, ramp=ramp), None
+        else:
+            guidance = None if w == 1.0 and ramp is None else ClassifierFreeGuidance(("music",), scale=w, ramp=ramp)
+            sampler = DDIMSampler(NoiseSchedule.cosine(1000), eta=1.0 if o.eta is None else o.eta, prediction="x0",
+                                  clip_sample=1.0, spacing="reference")
+            sampler.set_timesteps(o.steps)
         known = None
         if job.mask is not None and bool(job.mask.any()):
             known = KnownSamples(job.value, job.mask)
         gather = _Gather(job.starts, self.window) if o.inpaint and b > 1 else None
-        return sample(_Chunked(EdgeDenoiserAdapter(self.model), o.max_batch), sampler, (b, c.seq_len, c.motion_dim),
+        return sample(_Chunked(denoiser, o.max_batch), sampler, (b, c.seq_len, c.motion_dim),
                       generator=generator,
                       conditions={"music": job.music}, guidance=guidance, inpaint=_Constraints(known, gather),
                       callback=callback)
@@ -504,9 +548,14 @@ class _LatentFamily:
         if genre is not None:
             conditions["genre"] = genre[:b] if genre.shape[0] >= b else genre.expand(b)
         ramp = _ramp(o, None)
-        guidance = None if w == 1.0 and ramp is None else ClassifierFreeGuidance(tuple(conditions), scale=w,
-                                                                                  ramp=ramp)
-        sampler = _latent_sampler(o.steps, 0.0 if o.eta is None else o.eta, den.config.prediction)
+        denoiser: Any = LatentDenoiserAdapter(den)
+        if den.config.guidance_embedding:  # a distilled student: LCM, the weight as an input
+            sampler: Any = _lcm_sampler(_latent_schedule(), o, clip=None, prediction=den.config.prediction)
+            denoiser, guidance = _Student(denoiser, sampler.timesteps, weight=w, ramp=ramp), None
+        else:
+            guidance = None if w == 1.0 and ramp is None else ClassifierFreeGuidance(tuple(conditions), scale=w,
+                                                                                      ramp=ramp)
+            sampler = _latent_sampler(o.steps, 0.0 if o.eta is None else o.eta, den.config.prediction)
         gather = _Gather(job.starts, win) if o.inpaint and b > 1 else None
         n_proj, first_proj = o.inpaint_until * o.steps, math.floor(o.inpaint_from * o.steps)
         edit_rows = None if job.mask is None else job.mask.flatten(1).any(dim=1)
@@ -527,7 +576,7 @@ class _LatentFamily:
             mu = _in_chunks(vae.encode, x, rows_per_call)
             return torch.where(rows[:, None, None], mu, z0)
 
-        return sample(_Chunked(LatentDenoiserAdapter(den), o.max_batch), sampler, (b, *den.config.latent_shape),
+        return sample(_Chunked(denoiser, o.max_batch), sampler, (b, *den.config.latent_shape),
                       generator=generator, conditions=conditions, guidance=guidance, callback=callback,
                       project_x0=project)
 
@@ -549,13 +598,17 @@ def _is_latent(model: Any) -> bool:
                                                                             LatentDenoiser)
 
 
+def _latent_schedule() -> NoiseSchedule:
+    """EnchantDance's scaled-linear betas 0.00085 → 0.012 over 1000 steps (spec §5.3)."""
+    return NoiseSchedule.scaled_linear(1000, beta_start=0.00085, beta_end=0.012)
+
+
 def _latent_sampler(steps: int, eta: float, prediction: str = "eps") -> DDIMSampler:
     """EnchantDance's DDIM (spec §5.3): scaled-linear betas 0.00085 → 0.012 over 1000 steps, ε-prediction (or the
     denoiser's ``prediction``), no clipping, "leading" spacing with offset 1, the last step onto ᾱ₀ —
     ``latent_dance_sampler(backend="native")`` of :mod:`choreocam.training.dance_tasks` (pipelines sit below
     training), with η."""
-    schedule = NoiseSchedule.scaled_linear(1000, beta_start=0.00085, beta_end=0.012)
-    sampler = DDIMSampler(schedule, eta=eta, prediction=prediction, clip_sample=None, spacing="leading",
+    sampler = DDIMSampler(_latent_schedule(), eta=eta, prediction=prediction, clip_sample=None, spacing="leading",
                           steps_offset=1, set_alpha_to_one=False)
     sampler.set_timesteps(steps)
     return sampler

@@ -124,6 +124,8 @@ class LoadedDanceModel:
         path: the checkpoint's run folder; ``step``: its training step.
         music: what it was trained with: ``"dataset"`` (the dataset's songs), ``"stand-in"`` (procedural stand-in
             songs, ``choreocam data standin-music``) or ``"none"``.
+        sampling: how a distilled student samples (its checkpoint's ``sampling``: scheduler, steps, solver steps),
+            or None for a diffusion model sampled with DDIM.
     """
 
     model: Any
@@ -135,6 +137,25 @@ class LoadedDanceModel:
     path: Path
     step: int
     music: str = "dataset"
+    sampling: Mapping[str, Any] | None = None
+
+    @property
+    def distilled(self) -> bool:
+        """Whether the model is a guidance-distilled few-step student (``train dance-distill``)."""
+        cfg = self.model.config if isinstance(self.model, EdgeDenoiser) else self.model.denoiser.config
+        return bool(cfg.guidance_embedding)
+
+    @property
+    def default_steps(self) -> int:
+        """The model's own step count: its checkpoint's ``sampling.steps`` for a student, else 50 DDIM steps."""
+        steps = (self.sampling or {}).get("steps")
+        return int(steps) if self.distilled and isinstance(steps, int) and steps > 0 else 50
+
+    @property
+    def solver_steps(self) -> int:
+        """A student's solver grid (50 when its checkpoint does not say)."""
+        n = (self.sampling or {}).get("solver_steps")
+        return int(n) if isinstance(n, int) and n >= 2 else 50
 
 
 def _is_run(path: Path) -> bool:
@@ -190,7 +211,8 @@ def load_dance_model(path: PathLike, *, ema: bool = True) -> LoadedDanceModel:
     info = {**default, **info}
     return LoadedDanceModel(model=model, normalizer=norm, kind=kind, fps=float(info["fps"]),
                             window=int(info["window"]), music_features=str(info["music_features"]), path=found,
-                            step=int(meta.get("step", 0)), music=str(info.get("music", "dataset")))
+                            step=int(meta.get("step", 0)), music=str(info.get("music", "dataset")),
+                            sampling=meta.get("sampling") if isinstance(meta.get("sampling"), Mapping) else None)
 
 
 
@@ -553,10 +575,11 @@ def _resolve_genre(genre: str, genre_checkpoint: Path | None, y: np.ndarray, sr:
 
 
 def generate_song_dance(music: Path, checkpoint: Path | LoadedDanceModel, *, genre: str, genre_checkpoint: Path | None,
-                        seconds: float | None, seed: int, steps: int, guidance: float | None,
+                        seconds: float | None, seed: int, steps: int | None, guidance: float | None,
                         progress: Any = None) -> tuple[Any, Any]:
     """A dance for the song ``music`` (its first ``seconds``) from a run (or a loaded one):
-    ``(GeneratedDance, LoadedDanceModel)``; the options are checked before the song is decoded."""
+    ``(GeneratedDance, LoadedDanceModel)``; the options are checked before the song is decoded. ``steps`` None:
+    the model's own (:attr:`LoadedDanceModel.default_steps`)."""
     from choreocam.audio.features import music_features as features
     from choreocam.audio.io import load_audio
     from choreocam.core.limits import check_seconds
@@ -567,8 +590,10 @@ def generate_song_dance(music: Path, checkpoint: Path | LoadedDanceModel, *, gen
         check_seconds(seconds, name="--seconds")
     require_file(music, what="song")
     loaded = checkpoint if isinstance(checkpoint, LoadedDanceModel) else load_dance_model(checkpoint)
+    steps = loaded.default_steps if steps is None else steps
     options = DanceGenerationOptions(steps=steps, guidance=guidance, seed=seed,  # checked before the song is read
-                                     window=None if loaded.kind == DANCE_EDGE_KIND else loaded.window)
+                                     window=None if loaded.kind == DANCE_EDGE_KIND else loaded.window,
+                                     solver_steps=loaded.solver_steps)
     y, sr = load_audio(music, sr=None, duration=seconds, min_duration=1.0 / loaded.fps)
     feats = features(y, sr=sr, fps=loaded.fps, kind=loaded.music_features)
     g = _resolve_genre(genre, genre_checkpoint, y, sr, loaded.model)
@@ -577,18 +602,20 @@ def generate_song_dance(music: Path, checkpoint: Path | LoadedDanceModel, *, gen
     return dance, loaded
 
 
-def describe_dance(dance: Any, loaded: Any, steps: int, seed: int) -> str:
+def describe_dance(dance: Any, loaded: Any, steps: int | None, seed: int) -> str:
     family = "EDGE" if loaded.kind == DANCE_EDGE_KIND else "EnchantDance"
+    steps = loaded.default_steps if steps is None else steps
+    sampler = "LCM steps of a distilled student" if loaded.distilled else "DDIM steps"
     standin = " trained on STAND-IN music," if loaded.music == "stand-in" else ""
     return (f"{dance.n_frames / dance.fps:.1f} s of dance at {dance.fps:g} fps ({family} from {loaded.path},{standin} "
             f"step "
             f"{loaded.step}; genre {dance.genre or 'unconditional'}; {len(dance.starts)} windows of {dance.window} "
-            f"frames, {steps} DDIM steps, seed {seed}; window disagreement before the cross-fade "
+            f"frames, {steps} {sampler}, seed {seed}; window disagreement before the cross-fade "
             f"{100 * dance.overlap_error:.1f} cm)")
 
 
 def song_dance_maker(dance_model: Path, *, genre: str = "auto", genre_checkpoint: Path | None = None,
-                     steps: int = 50, legs: str = "planted", seed: int = 0) -> Any:
+                     steps: int | None = None, legs: str = "planted", seed: int = 0) -> Any:
     """``film --dance-model RUN``: the run is loaded (and checked) now; returns the ``dance_fn`` of
     :func:`choreocam.pipelines.film.film`: ``(song analysis, MMD model) → (dance VMD, report entry)``, the dance
     generated for the whole song, retargeted, starting with the song (at its music offset; before it holds its
@@ -650,7 +677,8 @@ def _generate_unlearned(music: Path, output: Path, *, dancer: str, library: Path
 
 def dance_generate(music: Path, checkpoint: Path | None, output: Path, *, genre: str = "auto",
                    genre_checkpoint: Path | None = None, seconds: float | None = None, seed: int = 0,
-                   steps: int = 50, guidance: float | None = None, model: Path | None = None, legs: str = "planted",
+                   steps: int | None = None, guidance: float | None = None, model: Path | None = None,
+                   legs: str = "planted",
                    progress: Any = None, force: bool = False, dancer: str = "library", library: Path | None = None,
                    intensity: float = 0.5) -> str:
     """``choreocam dance generate``: a dance for a song, written by suffix (``.vmd`` retargeted onto ``model`` or
@@ -667,7 +695,8 @@ def dance_generate(music: Path, checkpoint: Path | None, output: Path, *, genre:
             ``any`` or an AIST++ genre code of the library (PO, BR, …); the procedural dancer: a code.
         genre_checkpoint: a run of ``choreocam genre train``.
         seconds: only the first this many seconds of the song (default: all of it).
-        seed, steps, guidance: sampling (guidance None: the model family's default).
+        seed, steps, guidance: sampling (steps None: the model's own, 50 DDIM steps or a distilled student's
+            default; guidance None: the model family's default).
         model: PMX/PMD to retarget a ``.vmd`` onto. legs: ``planted`` (default), ``fk`` or ``ik`` (``.vmd``).
         progress: called with ``(step, total)``.
         dancer: without a run: ``library`` or ``procedural``. library: the library dancer's library file
