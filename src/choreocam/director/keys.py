@@ -29,6 +29,8 @@ __all__ = ["CURVE_GROUPS", "FittedKeys", "camera_motion", "fit_keys"]
 #: Channel indices eased by each of MMD's six camera curves.
 CURVE_GROUPS: tuple[tuple[int, ...], ...] = ((0,), (1,), (2,), (3, 4, 5), (6,), (7,))
 _GRID = np.array([0, 21, 42, 64, 85, 106, 127])
+#: (8, 6) 0/1 matrix: channel c belongs to curve channel g.
+_GROUPS = np.array([[c in g for g in CURVE_GROUPS] for c in range(8)], np.float64)
 _TABLE_POINTS = 256
 _FIT_SAMPLES = 32
 
@@ -62,23 +64,33 @@ class FittedKeys:
         self.curves = curves
 
 
+@lru_cache(maxsize=512)
+def _segment_samples(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sampled interior frames (m,) of an n-frame segment, every candidate's eased values there (C, m) and
+    their squared sums (C,): the same for every segment of that length (cached; shots repeat lengths)."""
+    _, table = _candidates()
+    interior = np.arange(1, n)
+    if interior.size > _FIT_SAMPLES:
+        interior = np.unique(np.linspace(1, n - 1, _FIT_SAMPLES).round().astype(np.int64))
+    y = _eval_table(table, interior / n)
+    return interior, y, (y ** 2).sum(axis=1)
+
+
 def _fit_segment(values: np.ndarray, a: int, b: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Best curves (6, 4) of segment a → b and the per-frame scaled error (b − a + 1,) of the eased result."""
     curves, table = _candidates()
     seg = values[a:b + 1]
     n = b - a
     v0, delta = seg[0], seg[-1] - seg[0]
-    interior = np.arange(1, n)
-    if interior.size > _FIT_SAMPLES:
-        interior = np.unique(np.linspace(1, n - 1, _FIT_SAMPLES).round().astype(np.int64))
+    interior, y, ysq = _segment_samples(n)
     best = np.zeros(len(CURVE_GROUPS), np.int64)
     if interior.size:
-        y = _eval_table(table, interior / n)  # (C, m)
-        r = seg[interior] - v0  # (m, 8)
-        sse = (delta ** 2) * (y ** 2).sum(axis=1)[:, None] - 2.0 * delta * (y @ r) + (r ** 2).sum(axis=0)
-        sse = sse * scale ** 2
-        for g, chans in enumerate(CURVE_GROUPS):
-            best[g] = int(np.argmin(sse[:, list(chans)].sum(axis=1)))
+        # per curve channel g: Σ_{c∈g} s_c² Σ_m (v0_c + δ_c·y_m − v_c,m)² = ysq·Σ s²δ² − 2·y·(r·s²δ) + const; the
+        # constant (Σ r² s²) is the same for every candidate and is left out of the argmin
+        w2 = scale ** 2
+        a6 = (delta ** 2 * w2) @ _GROUPS
+        r6 = ((seg[interior] - v0) * (2.0 * delta * w2)) @ _GROUPS  # (m, 6)
+        best = np.argmin(ysq[:, None] * a6[None, :] - y @ r6, axis=0)
     chosen = table[best]  # (6, 257)
     w6 = _eval_table(chosen, np.arange(n + 1) / n)  # (6, n + 1)
     w = w6[[0, 1, 2, 3, 3, 3, 4, 5]].T  # (n + 1, 8)
