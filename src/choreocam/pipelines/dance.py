@@ -365,6 +365,8 @@ class _Gather:
         self.changed = torch.as_tensor((win != np.arange(len(win))[:, None]).any(axis=1))
 
     def __call__(self, x: Tensor) -> Tensor:
+        if self.win.device != x.device:
+            self.win, self.frame = self.win.to(x.device), self.frame.to(x.device)
         return x[self.win, self.frame]
 
 
@@ -502,9 +504,10 @@ class _EdgeFamily:
         return sample(_Chunked(denoiser, o.max_batch), sampler, (b, c.seq_len, c.motion_dim),
                       generator=generator,
                       conditions={"music": job.music}, guidance=guidance, inpaint=_Constraints(known, gather),
-                      callback=callback)
+                      callback=callback, device=job.music.device)
 
     def decode(self, x: Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+        x = x.cpu()
         raw = _to_numpy(x if self.normalizer is None else self.normalizer.inverse(x)).astype(np.float64)
         return raw, *self.frames(raw)
 
@@ -566,10 +569,10 @@ class _LatentFamily:
             if not (overlap or edit_rows is not None):
                 return z0
             x = _in_chunks(vae.decode, z0, rows_per_call, win)
-            rows = torch.zeros(b, dtype=torch.bool)
+            rows = torch.zeros(b, dtype=torch.bool, device=z0.device)
             if overlap:
                 x = gather(x)
-                rows |= gather.changed
+                rows |= gather.changed.to(z0.device)
             if edit_rows is not None:
                 x = torch.where(job.mask, job.value, x)
                 rows |= edit_rows
@@ -578,10 +581,10 @@ class _LatentFamily:
 
         return sample(_Chunked(denoiser, o.max_batch), sampler, (b, *den.config.latent_shape),
                       generator=generator, conditions=conditions, guidance=guidance, callback=callback,
-                      project_x0=project)
+                      project_x0=project, device=job.music.device)
 
     def decode(self, z: Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, None]:
-        x = _in_chunks(self.model.vae.decode, z, self.options.max_batch, self.window)
+        x = _in_chunks(self.model.vae.decode, z, self.options.max_batch, self.window).cpu()
         raw = _to_numpy(x if self.normalizer is None else self.normalizer.inverse(x)).astype(np.float64)
         return raw, *self.frames(raw)
 
@@ -716,7 +719,9 @@ def _run(model: Any, normalizer: Any, music: Any, *, fps: Any, genre: Any, optio
     total = max(n, win)
     starts = long_windows(total, length=win, hop=win - overlap)
     genre_t, genre_name = _genre(model, genre)
-    music_w = torch.as_tensor(_windows(music_a, starts, win))
+    device = next(model.parameters()).device  # the model's device (CPU, or a GPU)
+    genre_t = None if genre_t is None else genre_t.to(device)
+    music_w = torch.as_tensor(_windows(music_a, starts, win)).to(device)
     value_w = mask_w = None
     raw_ref = full_mask = None
     if edit is not None:
@@ -728,8 +733,8 @@ def _run(model: Any, normalizer: Any, music: Any, *, fps: Any, genre: Any, optio
         raw_ref = fam.encode_reference(rot, trans)
         pad = np.zeros((total, fam.dim), bool)
         pad[:n] = full_mask
-        value_w = torch.as_tensor(_windows(fam.normalize(raw_ref), starts, win))
-        mask_w = torch.as_tensor(pad[starts[:, None] + np.arange(win)[None, :]])
+        value_w = torch.as_tensor(_windows(fam.normalize(raw_ref), starts, win)).to(device)
+        mask_w = torch.as_tensor(pad[starts[:, None] + np.arange(win)[None, :]]).to(device)
     generator = torch.Generator().manual_seed(int(options.seed))
     callback = None
     if progress is not None:
@@ -746,7 +751,7 @@ def _run(model: Any, normalizer: Any, music: Any, *, fps: Any, genre: Any, optio
         model.train(was_training)
     if edit is not None and edit[4]:  # copy the kept channels from the reference (exact constraints)
         ref_w = _windows(raw_ref.astype(np.float64), starts, win)
-        raw = np.where(mask_w.numpy(), ref_w, raw)
+        raw = np.where(mask_w.cpu().numpy(), ref_w, raw)
         rot_w, trans_w, contacts_w = fam.frames(raw)
     err = overlap_error(rot_w, trans_w, starts)
     rot, trans = stitch(rot_w, trans_w, starts, total)
