@@ -204,9 +204,8 @@ def test_distill_a_dance_run_then_generate_with_the_student(tmp_path, capsys):
         names.append(name)
     write_choreospectrum_split(data, "train", names)
     teacher, student = tmp_path / "teacher", tmp_path / "student"
-    assert main(["train", "dance", "--data", str(data), "--layout", "synthetic", "--preset", "tiny", "--max-steps", "2",
-                 "--batch-size", "2",
-                 "-o", str(teacher)]) == 0
+    assert main(["train", "dance", "--data", str(data), "--layout", "synthetic", "--preset", "tiny",
+                 "--max-steps", "2", "--batch-size", "2", "-o", str(teacher)]) == 0
     capsys.readouterr()
     assert main(["train", "dance-distill", "--teacher", str(teacher), "--steps", "2", "--solver-steps", "10",
                  "--max-steps", "3", "--batch-size", "2", "-o", str(student)]) == 0
