@@ -89,7 +89,7 @@ def test_the_dance_distillation_loss_goes_down(family):
         teacher: object = _edge()
         tc: object = EdgeTaskConfig(model=teacher.config)
         batch = _edge_batch()
-        cfg = DanceDistillConfig(solver_steps=20, sample_steps=2)
+        cfg = DanceDistillConfig(solver_steps=20, sample_steps=2, velocity_weight=1.0)
     else:
         teacher = _latent(prediction="x0", dropout=0.0)
         tc = LatentTaskConfig(denoiser=teacher.denoiser.config)
@@ -109,6 +109,7 @@ def test_the_dance_distillation_loss_goes_down(family):
         opt.step()
         losses.append(float(out.terms["guided"].detach()))
     assert np.mean(losses[-8:]) < 0.5 * np.mean(losses[:8])
+    assert ("velocity" in out.terms) == (family == "edge")
     assert all(not p.requires_grad for p in task.teacher.parameters())
     spec = task.checkpoint_spec()
     assert spec.kind == ("dance_edge" if family == "edge" else "dance_latent")
@@ -226,3 +227,6 @@ def test_distill_a_dance_run_then_generate_with_the_student(tmp_path, capsys):
     assert "already a distilled student" in capsys.readouterr().err
     assert main(["train", "dance-distill", "--teacher", str(teacher), "-o", str(tmp_path / "x")]) == 2
     assert "--max-steps or --max-minutes" in capsys.readouterr().err
+    assert main(["train", "dance-distill", "--teacher", str(teacher), "--max-steps", "1", "--velocity-weight", "1",
+                 "-o", str(tmp_path / "x")]) == 2
+    assert "--velocity-weight applies to EDGE students" in capsys.readouterr().err

@@ -760,6 +760,9 @@ def train_dance_distill_cmd(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the data order and noise.")] = 0,
     teacher_weights: Annotated[str, typer.Option("--teacher-weights", help="ema (what the teacher samples with) or "
                                                  "raw (a short run whose EMA lags).")] = "ema",
+    velocity_weight: Annotated[float | None, typer.Option("--velocity-weight", help="EDGE: weight of the frame "
+                                                          "differences' match (default 1; the latent model: 0).")]
+    = None,
 ) -> None:
     """Distil a dance run (EnchantDance's latent model or EDGE) into a few-step student that takes the guidance
     weight as input (one forward per step instead of two): guided consistency distillation (LCM)."""
@@ -768,7 +771,7 @@ def train_dance_distill_cmd(
     typer.echo(distill_dance(teacher, output, data=data, solver_steps=solver_steps, sample_steps=steps,
                              devices=devices, precision=precision, max_steps=max_steps, max_minutes=max_minutes,
                              batch_size=batch_size, resume=resume, seed=seed, lr=lr,
-                             teacher_weights=teacher_weights))
+                             teacher_weights=teacher_weights, velocity_weight=velocity_weight))
 
 
 def _train_dance(stage, output, data, layout, preset, music_features, devices, precision, max_steps, max_minutes,  # noqa: ANN001, ANN202, PLR0913

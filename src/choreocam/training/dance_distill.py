@@ -72,6 +72,10 @@ class DanceDistillConfig:
     """EMA decay of the target network θ⁻ (LCM: 0.95)."""
     direct_weight: float = 0.5
     """Weight of the guided-prediction term."""
+    velocity_weight: float = 0.0
+    """EDGE only: weight of the MSE between the frame differences of the student's x̂₀ and of the teacher's guided
+    x̂₀ (the motion channels after the contacts; EDGE's L_vel carried into the distillation: a few-step student's
+    errors are jitter that a plain MSE underweights). 0: off."""
 
     def __post_init__(self) -> None:
         if isinstance(self.solver_steps, bool) or not isinstance(self.solver_steps, int) or self.solver_steps < 2:
@@ -85,7 +89,8 @@ class DanceDistillConfig:
                                                               and math.isfinite(v) for v in g)
                 and 0.0 <= g[0] <= g[1] <= 10.0):
             raise ConfigError(f"DanceDistillConfig.guidance must be (lo, hi) with 0 <= lo <= hi <= 10, got {g!r}")
-        for name, lo, hi in (("target_decay", 0.0, 1.0), ("direct_weight", 0.0, 100.0)):
+        for name, lo, hi in (("target_decay", 0.0, 1.0), ("direct_weight", 0.0, 100.0),
+                             ("velocity_weight", 0.0, 100.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ConfigError(f"DanceDistillConfig.{name} must be in [{lo}, {hi}], got {v!r}")
@@ -93,7 +98,7 @@ class DanceDistillConfig:
     def to_dict(self) -> dict[str, Any]:
         return {"solver_steps": self.solver_steps, "sample_steps": self.sample_steps,
                 "guidance": list(self.guidance), "target_decay": self.target_decay,
-                "direct_weight": self.direct_weight}
+                "direct_weight": self.direct_weight, "velocity_weight": self.velocity_weight}
 
 
 def dance_student_of(teacher: DanceLatentModel | EdgeDenoiser) -> DanceLatentModel | EdgeDenoiser:
@@ -275,7 +280,15 @@ class DanceDistillTask(nn.Module):
         consistency = F.mse_loss(f, target)
         direct = F.mse_loss(raw, guided)
         total = consistency + self.config.direct_weight * direct
-        return LossOutput(total=total, terms={"consistency": consistency, "guided": direct},
+        terms = {"consistency": consistency, "guided": direct}
+        if self.edge and self.config.velocity_weight > 0:
+            from choreocam.data.representations import EDGE_151
+
+            p = self._x0(raw, x_hi, t_hi)[..., EDGE_151.contacts.stop:]
+            q = self._x0(guided, x_hi, t_hi)[..., EDGE_151.contacts.stop:]
+            terms["velocity"] = F.mse_loss(p[:, 1:] - p[:, :-1], q[:, 1:] - q[:, :-1])
+            total = total + self.config.velocity_weight * terms["velocity"]
+        return LossOutput(total=total, terms=terms,
                           metrics={"t_mean": t_hi.float().mean().to(dev) / self.schedule.num_train_timesteps})
 
     def checkpoint_spec(self) -> CheckpointSpec:
@@ -304,11 +317,12 @@ class DanceDistillTask(nn.Module):
 def distill_dance(teacher_run: Path, out: Path, *, data: Path | None = None, solver_steps: int = 50,
                   sample_steps: int = 4, devices: int = 1, precision: str = "32", max_steps: int | None = None,
                   max_minutes: float | None = None, batch_size: int = 64, resume: bool = False, seed: int = 0,
-                  lr: float | None = None, teacher_weights: str = "ema") -> str:
+                  lr: float | None = None, teacher_weights: str = "ema", velocity_weight: float | None = None) -> str:
     """``choreocam train dance-distill``: distil a ``train dance`` run (latent model or EDGE) on its own dataset
     (``data``: default the folder it was trained on, from its ``"generation"`` metadata) into ``out/diffusion`` or
     ``out/edge``, with :func:`choreocam.training.engine.fit` (Lightning: resumable, DDP, EMA). ``teacher_weights``:
     ``"ema"`` (what the teacher samples with) or ``"raw"`` (a short teacher run whose EMA lags).
+    ``velocity_weight``: :attr:`DanceDistillConfig.velocity_weight` (None: 1 for EDGE, 0 for the latent model).
 
     Returns:
         The summary line the command prints.
@@ -338,13 +352,17 @@ def distill_dance(teacher_run: Path, out: Path, *, data: Path | None = None, sol
         raise UsageError(f"--teacher-weights must be ema or raw, got {teacher_weights!r}")
     if precision not in PRECISIONS:
         raise UsageError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    try:
-        cfg = DanceDistillConfig(solver_steps=solver_steps, sample_steps=sample_steps)
-    except ConfigError as err:
-        raise UsageError(f"--solver-steps / --steps: {err}") from None
     loaded = load_dance_model(Path(teacher_run), ema=teacher_weights == "ema")
     meta = read_checkpoint(loaded.path).metadata
     edge = loaded.kind == DANCE_EDGE_KIND
+    if velocity_weight is not None and velocity_weight > 0 and not edge:
+        raise UsageError("--velocity-weight applies to EDGE students (the latent model's output is a latent)")
+    try:
+        cfg = DanceDistillConfig(solver_steps=solver_steps, sample_steps=sample_steps,
+                                 velocity_weight=(1.0 if edge else 0.0) if velocity_weight is None
+                                 else float(velocity_weight))
+    except ConfigError as err:
+        raise UsageError(f"--solver-steps / --steps / --velocity-weight: {err}") from None
     task_dict = meta.get("task")
     if not isinstance(task_dict, Mapping):
         raise UsageError(f"{loaded.path}: the checkpoint does not record its task (schedule, genres); distil a run "
