@@ -230,3 +230,27 @@ def test_distill_a_dance_run_then_generate_with_the_student(tmp_path, capsys):
     assert main(["train", "dance-distill", "--teacher", str(teacher), "--max-steps", "1", "--velocity-weight", "1",
                  "-o", str(tmp_path / "x")]) == 2
     assert "--velocity-weight applies to EDGE students" in capsys.readouterr().err
+
+
+def test_a_dance_student_keeps_edited_frames():
+    """Editing (EDGE's KnownSamples in-painting, re-imposed after each LCM step and exact at the end) works with a
+    student as with the teacher: the kept frames come out as the reference's without copying them afterwards."""
+    from choreocam.data.normalize import MinMaxNormalizer
+    from choreocam.data.representations import encode_edge151
+    from choreocam.geometry.rotations import axis_angle_to_matrix
+    from choreocam.pipelines.dance import edit_dance
+
+    n = 70
+    t = np.arange(n)[:, None, None] / 30.0
+    rot = np.asarray(axis_angle_to_matrix(0.4 * np.sin(2.0 * t + np.random.default_rng(3).uniform(0, 6, (1, 24, 3)))))
+    trans = np.concatenate([0.3 * np.sin(t[:, 0]), 0.9 + 0 * t[:, 0], 0.2 * np.cos(t[:, 0])], axis=1)
+    raw = np.asarray(encode_edge151(rot, trans, rotation_format="matrix"))
+    norm = MinMaxNormalizer.fit(np.concatenate([raw - 0.5, raw + 0.5]))
+    keys = np.zeros(n, bool)
+    keys[:8] = keys[40:48] = True
+    student = dance_student_of(_edge()).eval()
+    e = edit_dance(student, norm, np.random.default_rng(0).normal(size=(n, 35)).astype(np.float32), (rot, trans),
+                   fps=30, frames=keys, copy_kept=False, options=DanceGenerationOptions(steps=4))
+    np.testing.assert_allclose(e.trans[keys], trans[keys], atol=1e-4)
+    np.testing.assert_allclose(e.rotations[keys], rot[keys], atol=1e-3)
+    assert not np.allclose(e.trans[~keys], trans[~keys], atol=1e-2)
