@@ -11,7 +11,8 @@ The same guided consistency distillation as the camera's (:mod:`choreocam.traini
    forward, combined as o_u + w·(o_c − o_u) in the teacher's own parameterization (ε, v or x₀), its x̂₀ (clamped
    to ±1 for EDGE, whose sampler clamps) and the DDIM step x_lo (no gradient);
 4. loss = ‖f_θ(x_hi, t_hi, w) − f_θ⁻(x_lo, t_lo, w)‖² + ``direct_weight`` · ‖F_θ(x_hi, t_hi, w) − o_guided‖²,
-   with f(x, t) = c_skip(t)·x + c_out(t)·x̂₀(F(x, t)) (LCM's boundary condition) and θ⁻ an EMA of θ.
+   with f(x, t) = c_skip(t)·x + c_out(t)·x̂₀(F(x, t)) (LCM's boundary condition) and θ⁻ an EMA of θ (the teacher
+and θ⁻ are frozen; their weights travel in the training state, so ``--resume`` goes on with the same target).
 
 The student is the teacher's architecture with a guidance embedding (``guidance_embedding=True``, its last layer
 at zero: the untrained student is the teacher's conditional branch) and the teacher's parameterization, so
