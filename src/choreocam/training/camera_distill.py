@@ -12,12 +12,12 @@ dance + music branch). Per batch of DCM windows (:mod:`choreocam.diffusion.disti
    + ``direct_weight`` · ‖F_θ(x_hi, t_hi, w) − x̂₀ʷ‖² (the guided prediction itself: guidance distillation, which
    makes a short CPU run useful from the first steps).
 
-The teacher and the target network are frozen parts of the task (not in the optimiser, not in the model
-checkpoint; their weights travel in the training state, so a resumed run goes on with the same target).
-Checkpoints are ordinary ``camera_denoiser`` checkpoints whose config has the guidance embedding and whose metadata say what they were distilled from (``distilled_from``:
-the teacher's run, step and config hash; ``distillation``: method, solver steps, weight ranges; ``sampling``: the
-default step count), so :func:`~choreocam.training.camera_task.load_camera_denoiser` and every command that takes a
-camera checkpoint use them as any other.
+The teacher and the target network are frozen parts of the task (not in the optimiser, not in the model checkpoint;
+their weights travel in the training state, so a resumed run goes on with the same target). Checkpoints are ordinary
+``camera_denoiser`` checkpoints whose config has the guidance embedding and whose metadata say what they were distilled
+from (``distilled_from``: the teacher's run, step and config hash; ``distillation``: method, solver steps, weight
+ranges; ``sampling``: the default step count), so :func:`~choreocam.training.camera_task.load_camera_denoiser` and
+every command that takes a camera checkpoint use them as any other.
 """
 
 from __future__ import annotations
