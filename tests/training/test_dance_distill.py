@@ -254,3 +254,27 @@ def test_a_dance_student_keeps_edited_frames():
     np.testing.assert_allclose(e.trans[keys], trans[keys], atol=1e-4)
     np.testing.assert_allclose(e.rotations[keys], rot[keys], atol=1e-3)
     assert not np.allclose(e.trans[~keys], trans[~keys], atol=1e-2)
+
+
+def test_the_target_network_update_and_the_genre_map_known_answers():
+    from choreocam.training.dance_tasks import model_genres
+    from choreocam.training.ema import ema_update_
+
+    target, source = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
+    for p, v in ((target.weight, 1.0), (target.bias, 0.0), (source.weight, 3.0), (source.bias, 2.0)):
+        torch.nn.init.constant_(p, v)
+    ema_update_(target, source, 0.75)
+    torch.testing.assert_close(target.weight, torch.full((1, 2), 1.5))
+    torch.testing.assert_close(target.bias, torch.tensor([0.5]))
+    with pytest.raises(ConfigError, match="different parameters"):
+        ema_update_(target, torch.nn.Sequential(source, torch.nn.Linear(1, 1)), 0.5)
+    with pytest.raises(ConfigError, match="decay must be a number in"):
+        ema_update_(target, source, 1.5)
+    table = torch.tensor([2, -1, 0])
+    cpu = torch.device("cpu")
+    assert model_genres(torch.tensor([0, 1, 2, -1]), 4, cpu, table, where="t").tolist() == [2, -1, 0, -1]
+    assert model_genres(None, 2, torch.device("cpu"), table, where="t").tolist() == [-1, -1]
+    with pytest.raises(ConfigError, match="t: genre indices \\[3\\] exceed the genre_map's 3 entries"):
+        model_genres(torch.tensor([3]), 1, torch.device("cpu"), table, where="t")
+    with pytest.raises(ConfigError, match="genre must be a \\(2,\\) integer tensor"):
+        model_genres(torch.tensor([0.5, 1.0]), 2, torch.device("cpu"), None, where="t")

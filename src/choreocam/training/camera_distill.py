@@ -40,6 +40,7 @@ from choreocam.diffusion.distill import GuidanceRange, boundary_scalings, ddim_j
 from choreocam.models.camera_denoiser import CameraDenoiser
 from choreocam.training.camera_task import CAMERA_MODEL_KIND, CameraTaskConfig
 from choreocam.training.config import CheckpointSpec
+from choreocam.training.ema import ema_update_
 from choreocam.training.tasks import LossOutput
 
 __all__ = ["CameraDistillConfig", "CameraDistillTask", "student_of"]
@@ -136,11 +137,8 @@ class CameraDistillTask(nn.Module):
         self.target.eval()
         return self
 
-    @torch.no_grad()
     def _update_target(self) -> None:
-        mu = self.config.target_decay
-        for pt, ps in zip(self.target.parameters(), self.model.parameters(), strict=True):
-            pt.mul_(mu).add_(ps.detach(), alpha=1.0 - mu)
+        ema_update_(self.target, self.model, self.config.target_decay)
 
     def _consistency(self, net: CameraDenoiser, x: Tensor, t: Tensor, cache: Any, w: Tensor) -> tuple[Tensor, Tensor]:
         raw = net.denoise(x, t.to(x.device), cache, guidance=w)

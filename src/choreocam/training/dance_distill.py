@@ -51,7 +51,9 @@ from choreocam.training.dance_tasks import (
     EdgeTaskConfig,
     LatentTaskConfig,
     _batch_fields,
+    model_genres,
 )
+from choreocam.training.ema import ema_update_
 from choreocam.training.tasks import LossOutput
 
 __all__ = ["DanceDistillConfig", "DanceDistillTask", "distill_dance", "dance_student_of"]
@@ -198,27 +200,15 @@ class DanceDistillTask(nn.Module):
         self.target.eval()
         return self
 
-    @torch.no_grad()
     def _update_target(self) -> None:
-        mu = self.config.target_decay
-        for pt, ps in zip(self.target.parameters(), self._net(self.model).parameters(), strict=True):
-            pt.mul_(mu).add_(ps.detach(), alpha=1.0 - mu)
+        ema_update_(self.target, self._net(self.model), self.config.target_decay)
 
     # -- the two families ------------------------------------------------------------------------------
     def _genres(self, genre: Any, batch: int, device: torch.device) -> Tensor | None:
-        den = self._net(self.teacher)
-        if self.edge or not den.has_genre:
+        if self.edge or not self._net(self.teacher).has_genre:
             return None
-        if genre is None:
-            return torch.full((batch,), -1, dtype=torch.long, device=device)
-        g = torch.as_tensor(genre).to(device=device, dtype=torch.long).reshape(-1)
-        if self._genre_map.numel() == 0:
-            return g
-        table = self._genre_map.to(device)
-        if bool((g >= table.shape[0]).any()):
-            raise ConfigError(f"DanceDistillTask: genre indices {g.tolist()} exceed the genre_map's "
-                              f"{table.shape[0]} entries")
-        return torch.where(g >= 0, table[g.clamp(min=0)], g)
+        table = self._genre_map if getattr(self.task_config, "genre_map", None) is not None else None
+        return model_genres(genre, batch, device, table, where="DanceDistillTask")
 
     def _clean(self, batch: Any) -> tuple[Tensor, Tensor, Tensor | None]:
         """(x₀, music, genre) of a batch of training windows."""

@@ -202,6 +202,26 @@ def _fk_151(vectors: Tensor) -> Tensor:
                                    rotation_format="matrix")
 
 
+def model_genres(genre: Any, batch: int, device: torch.device, table: Tensor | None, *, where: str) -> Tensor:
+    """``(batch,)`` int64 model genre indices of a batch's dataset genres: None → all −1 (unknown, the null genre);
+    ``table`` maps dataset index → model index (−1: unknown), None: the identity.
+
+    Raises:
+        ConfigError: not a ``(batch,)`` integer tensor, or an index past the table.
+    """
+    if genre is None:
+        return torch.full((batch,), -1, dtype=torch.long, device=device)
+    if not isinstance(genre, Tensor) or tuple(genre.shape) != (batch,) or genre.is_floating_point():
+        raise ConfigError(f"{where}: genre must be a ({batch},) integer tensor")
+    g = genre.to(device=device, dtype=torch.long)
+    if table is None:
+        return g
+    table = table.to(device)
+    if bool((g >= table.shape[0]).any()):
+        raise ConfigError(f"{where}: genre indices {g.tolist()} exceed the genre_map's {table.shape[0]} entries")
+    return torch.where(g >= 0, table[g.clamp(min=0)], g)
+
+
 def aistpp_genre_map() -> tuple[int, ...]:
     """AIST++ genre index (:data:`~choreocam.audio.aistpp.AISTPP_GENRES`) → index into the four coarse genres
     :data:`~choreocam.models.genre_classifier.DEFAULT_GENRES` (spec §5.5, :data:`AISTPP_GENRE_MAP`): house → 3,
@@ -589,18 +609,8 @@ class LatentDiffusionTask(nn.Module):
     def _genres(self, genre: Any, batch: int, device: torch.device) -> Tensor | None:
         if not self.model.denoiser.has_genre:
             return None
-        if genre is None:
-            return torch.full((batch,), -1, dtype=torch.long, device=device)
-        if not isinstance(genre, Tensor) or tuple(genre.shape) != (batch,) or genre.is_floating_point():
-            raise ConfigError(f"LatentDiffusionTask: genre must be a ({batch},) integer tensor")
-        g = genre.to(device=device, dtype=torch.long)
-        if self.config.genre_map is None:
-            return g
-        table = self._genre_map.to(device)
-        if bool((g >= table.shape[0]).any()):
-            raise ConfigError(f"LatentDiffusionTask: genre indices {g.tolist()} exceed the genre_map's "
-                              f"{table.shape[0]} entries")
-        return torch.where(g >= 0, table[g.clamp(min=0)], g)
+        return model_genres(genre, batch, device, None if self.config.genre_map is None else self._genre_map,
+                            where="LatentDiffusionTask")
 
     def _cached_posterior(self, batch: Mapping[str, Any]) -> tuple[Tensor, Tensor, Tensor, Any]:
         """(mu, logvar, music, genre) of a :class:`LatentWindowBatches` batch."""

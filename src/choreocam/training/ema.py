@@ -21,7 +21,7 @@ from torch import Tensor, nn
 
 from choreocam.core.errors import ConfigError, FormatError
 
-__all__ = ["ParameterEMA"]
+__all__ = ["ParameterEMA", "ema_update_"]
 
 
 def _check_decay(decay: float) -> float:
@@ -148,3 +148,19 @@ class ParameterEMA:
         self.num_updates = int(state["num_updates"])
         self.shadow = {k: shadow[k].to(device=self.shadow[k].device, dtype=self.shadow[k].dtype).clone()
                        for k in self.shadow}
+
+
+@torch.no_grad()
+def ema_update_(target: nn.Module, source: nn.Module, decay: float) -> None:
+    """θ_target ← decay·θ_target + (1 − decay)·θ_source, parameter by parameter (e.g. a consistency
+    distillation's target network θ⁻).
+
+    Raises:
+        ConfigError: a decay outside [0, 1], or modules whose parameters differ in number.
+    """
+    mu = _check_decay(decay)
+    pairs = list(zip(target.parameters(), source.parameters(), strict=False))
+    if len(pairs) != sum(1 for _ in target.parameters()) or len(pairs) != sum(1 for _ in source.parameters()):
+        raise ConfigError("ema_update_: the target and the source have different parameters")
+    for pt, ps in pairs:
+        pt.mul_(mu).add_(ps.detach(), alpha=1.0 - mu)
