@@ -332,9 +332,11 @@ def film_cmd(
     keep: Annotated[Path | None, typer.Option("--keep", help=_KEEP_HELP)] = None,
     keep_range: Annotated[list[str] | None, typer.Option("--keep-range", help=_KEEP_RANGE_HELP)] = None,
     shots: Annotated[Path | None, typer.Option("--shots", help=_SHOTS_HELP)] = None,
+    view: Annotated[bool, typer.Option("--view", help="Open the result in the browser player at the end "
+                                       "(`choreocam view OUTPUT`).")] = False,
 ) -> None:
     """Film a dance to a song: camera.vmd, shots.json, dance.vmd/.bvh, model.pmx, preview.mp4, storyboard.png,
-    report.json."""
+    report.json, viewer.json (the browser player's manifest: `choreocam view`)."""
     from choreocam.cli.film import film
 
     if dance_model is not None and dance is not None:
@@ -345,6 +347,38 @@ def film_cmd(
                     camera_checkpoint=camera_checkpoint, steps=steps, dancer=dancer, library=library, genre=genre,
                     genre_checkpoint=genre_checkpoint, dance_intensity=dance_intensity, dance_model=dance_model,
                     style=style, keep=keep, keep_range=keep_range, shots=shots))
+    if view:
+        _serve_view(output)
+
+
+def _serve_view(folder: Path | None = None, *, port: int = 0, browser: bool = True, **files: object) -> None:
+    from choreocam.pipelines.view import serve_viewer
+
+    serve_viewer(folder, port=port, open_browser=browser, **files,  # type: ignore[arg-type]
+                 announce=lambda line: typer.echo(line if not line.startswith("http") else
+                                                  f"choreocam player at {line}  (Ctrl-C stops it)"))
+
+
+@app.command("view")
+def view_cmd(
+    folder: Annotated[Path | None, typer.Argument(help="An output folder of `film` (its viewer.json), or a folder "
+                                                  "of your files (one model, dance VMD, camera VMD, song).")] = None,
+    model: Annotated[Path | None, typer.Option("--model", help="PMX/PMD model (default: the folder's, else the "
+                                               "built-in mannequin).")] = None,
+    motion: Annotated[Path | None, typer.Option("--motion", help="The dance VMD.")] = None,
+    camera: Annotated[Path | None, typer.Option("--camera", help="The camera VMD.")] = None,
+    music: Annotated[Path | None, typer.Option("--music", help="The song (wav, mp3, ogg, flac, m4a).")] = None,
+    music_offset: Annotated[int | None, typer.Option("--music-offset", help="Motion frame at which the song "
+                                                     "starts (default: the folder's viewer.json, else 0).")] = None,
+    shots: Annotated[Path | None, typer.Option("--shots", help="A shots file for the strip under the seek bar.")]
+    = None,
+    port: Annotated[int, typer.Option("--port", help="Port on 127.0.0.1 (default: a free one).")] = 0,
+    no_browser: Annotated[bool, typer.Option("--no-browser", help="Only print the address.")] = False,
+) -> None:
+    """Watch a result in the browser: an MMD player (babylon-mmd, with physics) of the model, dance, camera and
+    song, with a seek bar, the shot strip and a free orbit view. Serves on 127.0.0.1 until Ctrl-C."""
+    _serve_view(folder, port=port, browser=not no_browser, model=model, motion=motion, camera=camera, music=music,
+                music_offset=music_offset, shots=shots)
 
 
 @app.command("demo")
@@ -448,6 +482,8 @@ def camera_generate_cmd(
     keep_range: Annotated[list[str] | None, typer.Option("--keep-range", help=_KEEP_RANGE_HELP)] = None,
     shots: Annotated[Path | None, typer.Option("--shots", help=_SHOTS_HELP)] = None,
     force: Force = False,
+    view: Annotated[bool, typer.Option("--view", help="Open the camera in the browser player at the end.")]
+    = False,
 ) -> None:
     """Write a camera VMD for a dance and its song (the classical director: cuts on beats, solved framing), and
     its shot list beside it (NAME.shots.json)."""
@@ -457,6 +493,10 @@ def camera_generate_cmd(
                                seed=seed, shots_per_minute=shots_per_minute, intensity=intensity, shot_mix=shot_mix,
                                checkpoint=checkpoint, steps=steps, gw1=gw1, gw2=gw2, force=force, style=style,
                                keep=keep, keep_range=keep_range, shots=shots))
+    if view:
+        listed = output.with_name(output.stem + ".shots.json")
+        _serve_view(model=model, motion=motion, camera=output, music=music, music_offset=int(music_offset),
+                    shots=listed if listed.is_file() else None)
 
 
 @camera_app.command("regenerate")
@@ -855,6 +895,8 @@ def dance_generate_cmd(
     legs: Annotated[str, typer.Option("--legs", help="planted (FK legs, ankles on the dance's ankles: no foot "
                                       "sliding), fk or ik (.vmd).")] = "planted",
     force: Force = False,
+    view: Annotated[bool, typer.Option("--view", help="Open a .vmd output in the browser player at the end.")]
+    = False,
 ) -> None:
     """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""
     from choreocam.training.dance_run import dance_generate
@@ -862,6 +904,10 @@ def dance_generate_cmd(
     typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
                               seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs,
                               force=force, dancer=dancer, library=library, intensity=intensity))
+    if view:
+        if output.suffix.lower() != ".vmd":
+            raise typer.BadParameter("--view plays a .vmd output", param_hint="--view")
+        _serve_view(model=model, motion=output, music=music)
 
 
 @library_app.command("build")

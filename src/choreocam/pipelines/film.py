@@ -52,7 +52,7 @@ __all__ = [
 FPS = 30.0
 #: Every file :func:`film` may write, in the order it writes them.
 FILM_OUTPUTS = ("dance.vmd", "dance.bvh", "model.pmx", "camera.vmd", "shots.json", "preview.mp4", "storyboard.png",
-                "report.json")
+                "report.json", "viewer.json")
 #: BVH length unit: metres (1 MMD unit = 8 cm).
 BVH_SCALE = 0.08
 #: (stage, done, total): called as a stage progresses (total 0 for a stage without steps).
@@ -439,11 +439,18 @@ def _film_into(stage: Path, song_path: Path, *, dance: PathLike | None, model: P
                                 "keys_copied": keep.copied}} if keep is not None else {}),
                    **({"shots_listed": len(specs), "shots_file": str(options.control.shots)} if specs else {})},
         "timings_seconds": stages.seconds,
-        "files": sorted([*files, "report.json"]),
+        "files": sorted([*files, "report.json", "viewer.json"]),
         **(extra_report or {}),
     }
     files["report.json"] = out / "report.json"
     atomic_write_text(files["report.json"], json.dumps(_jsonable(report), indent=2, ensure_ascii=False) + "\n")
+    from choreocam.pipelines.view import write_viewer_manifest
+
+    files["viewer.json"] = write_viewer_manifest(  # the browser player's manifest (choreocam view)
+        out, frames=int(baked.n_frames), model=model if model is not None else files["model.pmx"],
+        motion=files["dance.vmd"], camera=files["camera.vmd"], music=song_path,
+        music_offset_frames=int(analysis.offset), shots=files.get("shots.json"), report=files["report.json"],
+        title=Path(song_name).name if song_name else song_path.name)
     return report
 
 

@@ -1,7 +1,9 @@
 """A local, read-only HTTP server for the browser player: one output folder and the player's bundle, nothing else.
 
-URLs: ``/files/<path>`` serves ``<path>`` under the output folder, ``/player/<path>`` under the bundle folder, and
-``/`` the bundle's ``index.html``. The server binds 127.0.0.1 only (a free port unless one is asked for), answers
+URLs: ``/files/<path>`` serves ``<path>`` under the output folder, ``/player/<path>`` under the bundle folder,
+``/ext/<name>/<path>`` under an extra mount (a folder, or one file by its name: a user's model folder with its
+textures, a song kept elsewhere), ``/manifest.json`` the page's manifest (given as bytes), and ``/`` the bundle's
+``index.html``. The server binds 127.0.0.1 only (a free port unless one is asked for), answers
 ``GET`` and ``HEAD``, and handles one ``bytes=`` range per request (the song is sought by range requests; ``206``
 with ``Content-Range``, ``416`` for a range past the end; a multi-range request gets the whole file, as RFC 9110
 allows). A path is refused with ``404`` when any of its segments is ``..`` or empty, when it holds a backslash, a
@@ -87,12 +89,32 @@ class _Handler(BaseHTTPRequestHandler):
         for prefix, root in (("/files/", self.server.root), ("/player/", self.server.bundle)):
             if path.startswith(prefix) and root is not None:
                 return resolve_under(root, path[len(prefix):])
+        if path.startswith("/ext/"):
+            name, _, rest = path[len("/ext/"):].partition("/")
+            mount = self.server.mounts.get(name)
+            if mount is None:
+                return None
+            if mount.is_file():  # one file, by its own name only
+                return resolve_under(mount.parent, rest) if rest == mount.name else None
+            return resolve_under(mount, rest)
         return None
+
+    def _send_bytes(self, body: bytes, content_type: str) -> None:
+        self.send_response(HTTPStatus.OK)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-cache")
+        self.end_headers()
+        if self.command != "HEAD":
+            self.wfile.write(body)
 
     def do_HEAD(self) -> None:  # noqa: N802 - http.server's name
         self.do_GET()
 
     def do_GET(self) -> None:  # noqa: N802 - http.server's name
+        if self.server.manifest is not None and urlsplit(self.path).path == "/manifest.json":
+            self._send_bytes(self.server.manifest, "application/json")
+            return
         target = self._target()
         if target is None:
             self._fail(HTTPStatus.NOT_FOUND)
@@ -142,8 +164,9 @@ class _Handler(BaseHTTPRequestHandler):
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
 
-    def __init__(self, root: Path, bundle: Path | None, port: int, log: Any) -> None:
-        self.root, self.bundle, self.log = root, bundle, log
+    def __init__(self, root: Path | None, bundle: Path | None, port: int, log: Any, mounts: dict[str, Path],
+                 manifest: bytes | None) -> None:
+        self.root, self.bundle, self.log, self.mounts, self.manifest = root, bundle, log, mounts, manifest
         super().__init__(("127.0.0.1", port), _Handler)
 
 
@@ -151,23 +174,34 @@ class ViewerServer:
     """Serve ``root`` (an output folder) and ``bundle`` (the player's files) on 127.0.0.1 (module docstring).
 
     Args:
-        root: the folder whose files the page may load.
-        bundle: the player's folder (``index.html`` and its scripts), or None (``/files/`` only).
+        root: the folder whose files the page may load, or None (no ``/files/``).
+        bundle: the player's folder (``index.html`` and its scripts), or None (no ``/player/``).
         port: the port (0: a free one).
         log: called with one line per request, or None (quiet).
+        mounts: extra folders or single files, by a name of letters, digits, ``_`` and ``-`` (``/ext/<name>/``).
+        manifest: the bytes served as ``/manifest.json`` (JSON), or None.
 
     Raises:
-        UsageError: a folder that does not exist, or a port that cannot be bound.
+        UsageError: a folder or mounted file that does not exist, a bad mount name, or a port that cannot be bound.
     """
 
-    def __init__(self, root: Path, bundle: Path | None = None, *, port: int = 0, log: Any = None) -> None:
+    def __init__(self, root: Path | None, bundle: Path | None = None, *, port: int = 0, log: Any = None,
+                 mounts: dict[str, Path] | None = None, manifest: bytes | None = None) -> None:
         for name, folder in (("output folder", root), ("player bundle", bundle)):
             if folder is not None and not Path(folder).is_dir():
                 raise UsageError(f"{folder}: the {name} does not exist or is not a folder")
+        mounted: dict[str, Path] = {}
+        for key, where in (mounts or {}).items():
+            if not re.fullmatch(r"[A-Za-z0-9_-]+", str(key)):
+                raise UsageError(f"mount name {key!r}: expected letters, digits, '_' or '-'")
+            if not Path(where).exists():
+                raise UsageError(f"{where}: the mounted file or folder does not exist")
+            mounted[str(key)] = Path(where).resolve()
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise UsageError(f"--port must be an integer in 0..65535, got {port!r}")
         try:
-            self._server = _Server(Path(root), None if bundle is None else Path(bundle), port, log)
+            self._server = _Server(None if root is None else Path(root), None if bundle is None else Path(bundle),
+                                   port, log, mounted, manifest)
         except OSError as err:
             raise UsageError(f"cannot listen on 127.0.0.1:{port}: {err.strerror or err}") from None
         self._thread: threading.Thread | None = None

@@ -1,0 +1,290 @@
+// choreocam's browser player: a model, its dance, the camera and the song, played by babylon-mmd
+// (MMD-exact playback, Bullet physics in WebAssembly), with a seek bar, a shot strip, a free
+// orbit view that draws the camera, and a read-only test hook (window.choreocamPlayer).
+//
+// Everything comes from the local server: /manifest.json names the files, /files/... and
+// /ext/... serve them, /player/... serves this bundle. Nothing is fetched from elsewhere.
+
+import { Engine } from "@babylonjs/core/Engines/engine";
+import { Scene } from "@babylonjs/core/scene";
+import { ArcRotateCamera } from "@babylonjs/core/Cameras/arcRotateCamera";
+import { HemisphericLight } from "@babylonjs/core/Lights/hemisphericLight";
+import { DirectionalLight } from "@babylonjs/core/Lights/directionalLight";
+import { Color3, Color4 } from "@babylonjs/core/Maths/math.color";
+import { Matrix, Vector3 } from "@babylonjs/core/Maths/math.vector";
+import { CreateLines } from "@babylonjs/core/Meshes/Builders/linesBuilder";
+import { CreateGround } from "@babylonjs/core/Meshes/Builders/groundBuilder";
+import { StandardMaterial } from "@babylonjs/core/Materials/standardMaterial";
+import { LoadAssetContainerAsync } from "@babylonjs/core/Loading/sceneLoader";
+import "babylon-mmd/esm/Loader/pmxLoader";
+import "babylon-mmd/esm/Loader/pmdLoader";
+import "babylon-mmd/esm/Loader/mmdOutlineRenderer";
+import "babylon-mmd/esm/Runtime/Animation/mmdRuntimeCameraAnimation";
+import "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmRuntimeModelAnimation";
+import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
+import { MmdCamera } from "babylon-mmd/esm/Runtime/mmdCamera";
+import { MmdWasmRuntime } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmRuntime";
+import { GetMmdWasmInstance } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmInstance";
+import { MmdWasmInstanceTypeSPR } from "babylon-mmd/esm/Runtime/Optimized/InstanceType/singlePhysicsRelease";
+import { MmdWasmPhysics } from "babylon-mmd/esm/Runtime/Optimized/Physics/mmdWasmPhysics";
+import { MmdWasmAnimation } from "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmAnimation";
+import { StreamAudioPlayer } from "babylon-mmd/esm/Runtime/Audio/streamAudioPlayer";
+import { OffsetAudioPlayer } from "./offset_player.js";
+import { buildShotStrip, formatTime } from "./ui.js";
+
+const FPS = 30; // babylon-mmd's frame time is in 30-fps frames, as MMD's
+const t0 = performance.now();
+const params = new URLSearchParams(location.search);
+const $ = (id) => document.getElementById(id);
+
+function setStatus(text, isError = false) {
+  const el = $("status");
+  el.textContent = text;
+  el.classList.toggle("error", isError);
+  el.hidden = text === "";
+}
+
+async function fetchManifest() {
+  const res = await fetch(params.get("manifest") || "/manifest.json", { cache: "no-store" });
+  if (!res.ok) throw new Error(`manifest: HTTP ${res.status}`);
+  return res.json();
+}
+
+/** Eye, axes and vertical field of view of a camera, left-handed (babylon's and MMD's frame). */
+function cameraPose(camera) {
+  const world = new Matrix();
+  camera.getViewMatrix(true).invertToRef(world);
+  const m = world.m;
+  return {
+    position: [m[12], m[13], m[14]],
+    right: [m[0], m[1], m[2]],
+    up: [m[4], m[5], m[6]],
+    forward: [m[8], m[9], m[10]],
+    fov: camera.fov * 180 / Math.PI,
+  };
+}
+
+async function main() {
+  const manifest = await fetchManifest();
+  document.title = manifest.title ? `${manifest.title} · choreocam` : "choreocam player";
+  $("title").textContent = manifest.title || "";
+
+  const canvas = $("canvas");
+  const engine = new Engine(canvas, true, { preserveDrawingBuffer: true, stencil: true, antialias: true });
+  const scene = new Scene(engine);
+  scene.clearColor = new Color4(0.16, 0.17, 0.2, 1);
+  scene.ambientColor = new Color3(0.5, 0.5, 0.5);
+
+  const hemi = new HemisphericLight("hemi", new Vector3(0, 1, 0), scene);
+  hemi.intensity = 0.35;
+  const sun = new DirectionalLight("sun", new Vector3(0.5, -1, 1), scene); // MMD's default light
+  sun.intensity = 0.8;
+
+  const ground = CreateGround("ground", { width: 120, height: 120 }, scene);
+  const groundMat = new StandardMaterial("groundMat", scene);
+  groundMat.diffuseColor = new Color3(0.32, 0.33, 0.36);
+  groundMat.specularColor = new Color3(0, 0, 0);
+  ground.material = groundMat;
+
+  const mmdCamera = new MmdCamera("mmdCamera", new Vector3(0, 10, 0), scene);
+  mmdCamera.minZ = 0.1;
+  mmdCamera.maxZ = 3000;
+  const orbit = new ArcRotateCamera("orbit", -Math.PI / 2, Math.PI / 2.3, 60, new Vector3(0, 10, 0), scene);
+  orbit.minZ = 0.1;
+  orbit.maxZ = 3000;
+  orbit.wheelPrecision = 8;
+  orbit.attachControl(canvas, true);
+
+  setStatus("loading the physics runtime…");
+  const usePhysics = params.get("physics") !== "0";
+  const wasm = await GetMmdWasmInstance(new MmdWasmInstanceTypeSPR());
+  const runtime = new MmdWasmRuntime(wasm, scene, usePhysics ? new MmdWasmPhysics(scene) : null);
+  runtime.loggingEnabled = false;
+  runtime.register(scene);
+
+  let model = null;
+  if (manifest.model) {
+    setStatus("loading the model…");
+    const container = await LoadAssetContainerAsync(manifest.model, scene,
+      { pluginOptions: { mmdmodel: { loggingEnabled: false } } });
+    container.addAllToScene();
+    const mesh = container.meshes[0];
+    model = runtime.createMmdModel(mesh, { buildPhysics: usePhysics });
+  }
+
+  const vmdLoader = new VmdLoader(scene);
+  vmdLoader.loggingEnabled = false;
+  if (manifest.motion && model) {
+    setStatus("loading the dance…");
+    const animation = await vmdLoader.loadAsync("dance", manifest.motion);
+    const handle = model.createRuntimeAnimation(new MmdWasmAnimation(animation, wasm, scene));
+    model.setRuntimeAnimation(handle);
+  }
+
+  let cameraTrack = false;
+  let cameraAnimation = null;
+  if (manifest.camera) {
+    setStatus("loading the camera…");
+    cameraAnimation = await vmdLoader.loadAsync("camera", manifest.camera);
+    mmdCamera.setRuntimeAnimation(mmdCamera.createRuntimeAnimation(cameraAnimation));
+    runtime.addAnimatable(mmdCamera);
+    cameraTrack = true;
+  }
+
+  let audio = null;
+  if (manifest.music) {
+    setStatus("loading the song…");
+    const inner = new StreamAudioPlayer(scene);
+    inner.preservesPitch = true;
+    inner.source = manifest.music;
+    audio = new OffsetAudioPlayer(inner, (manifest.music_offset_frames || 0) / FPS);
+    await new Promise((resolve) => {
+      if (inner.metadataLoaded) resolve();
+      else inner.onDurationChangedObservable.addOnce(() => resolve());
+      setTimeout(resolve, 10000); // a song the browser cannot decode: play without it
+    });
+    await runtime.setAudioPlayer(audio);
+  }
+  if (manifest.frames) runtime.setManualAnimationDuration(Math.max(manifest.frames - 1, runtime.animationFrameTimeDuration));
+
+  // --- the camera's frustum and path, drawn in the orbit view
+  const pathPoints = [];
+  if (cameraTrack) {
+    const probe = new MmdCamera("probe", new Vector3(0, 10, 0), scene, false);
+    probe.setRuntimeAnimation(probe.createRuntimeAnimation(cameraAnimation));
+    const end = mmdCamera.animationFrameTimeDuration;
+    const step = Math.max(1, Math.floor(end / 4000));
+    for (let f = 0; f <= end; f += step) {
+      probe.animate(f);
+      const p = cameraPose(probe).position;
+      pathPoints.push(new Vector3(p[0], p[1], p[2]));
+    }
+    probe.dispose();
+  }
+  const path = pathPoints.length > 1 ? CreateLines("cameraPath", { points: pathPoints }, scene) : null;
+  if (path) path.color = new Color3(0.95, 0.75, 0.2);
+  const frustumPoints = () => {
+    const pose = cameraPose(mmdCamera);
+    const e = Vector3.FromArray(pose.position), r = Vector3.FromArray(pose.right);
+    const u = Vector3.FromArray(pose.up), f = Vector3.FromArray(pose.forward);
+    const len = 6, h = Math.tan(mmdCamera.fov / 2) * len, w = h * engine.getAspectRatio(mmdCamera);
+    const c = e.add(f.scale(len));
+    const k = [c.add(r.scale(w)).add(u.scale(h)), c.add(r.scale(-w)).add(u.scale(h)),
+      c.add(r.scale(-w)).add(u.scale(-h)), c.add(r.scale(w)).add(u.scale(-h))];
+    return [e, k[0], k[1], e, k[2], k[3], e, k[0], k[3], k[2], k[1]];
+  };
+  let frustum = cameraTrack ? CreateLines("frustum", { points: frustumPoints(), updatable: true }, scene) : null;
+  if (frustum) frustum.color = new Color3(1, 0.35, 0.3);
+
+  // --- views
+  let view = cameraTrack && params.get("view") !== "orbit" ? "camera" : "orbit";
+  const setView = (v) => {
+    view = v === "camera" && cameraTrack ? "camera" : "orbit";
+    scene.activeCamera = view === "camera" ? mmdCamera : orbit;
+    if (path) path.isVisible = view === "orbit";
+    if (frustum) frustum.isVisible = view === "orbit";
+    $("view").value = view;
+  };
+  $("view").disabled = !cameraTrack;
+  $("view").addEventListener("change", (e) => setView(e.target.value));
+  setView(view);
+
+  // --- physics on/off
+  const physicsBox = $("physics");
+  physicsBox.checked = usePhysics;
+  physicsBox.disabled = !usePhysics || model === null;
+  const setPhysics = (on) => {
+    if (!model || !usePhysics) return;
+    model.rigidBodyStates.fill(on ? 1 : 0);
+    if (on) model.initializePhysics();
+    physicsBox.checked = on;
+  };
+  physicsBox.addEventListener("change", (e) => setPhysics(e.target.checked));
+
+  // --- transport: play/pause, seek bar, speed, frame counter, shot strip
+  const total = () => Math.max(1, Math.floor(runtime.animationFrameTimeDuration));
+  const seek = $("seek");
+  const strip = buildShotStrip($("shots"), manifest.shots || [], manifest.cuts || [], () => total(),
+    (frame) => runtime.seekAnimation(frame, true));
+  let dragging = false;
+  seek.addEventListener("input", () => { dragging = true; runtime.seekAnimation(Number(seek.value), true); });
+  seek.addEventListener("change", () => { dragging = false; });
+  const playButton = $("play");
+  const togglePlay = () => (runtime.isAnimationPlaying ? runtime.pauseAnimation() : runtime.playAnimation());
+  playButton.addEventListener("click", togglePlay);
+  runtime.onPlayAnimationObservable.add(() => { playButton.textContent = "❚❚"; });
+  runtime.onPauseAnimationObservable.add(() => { playButton.textContent = "▶"; });
+  $("speed").addEventListener("change", (e) => { runtime.timeScale = Number(e.target.value); });
+  window.addEventListener("keydown", (e) => {
+    if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement) return;
+    if (e.code === "Space") { e.preventDefault(); togglePlay(); }
+    if (e.code === "ArrowLeft" || e.code === "ArrowRight") {
+      const d = (e.code === "ArrowLeft" ? -1 : 1) * (e.shiftKey ? 30 : 1);
+      runtime.seekAnimation(Math.round(runtime.currentFrameTime) + d, true);
+    }
+    if (e.code === "KeyC" && cameraTrack) setView(view === "camera" ? "orbit" : "camera");
+  });
+
+  let frames = 0, fpsSince = performance.now(), fps = 0;
+  scene.onAfterRenderObservable.add(() => {
+    frames++;
+    const now = performance.now();
+    if (now - fpsSince >= 1000) { fps = frames * 1000 / (now - fpsSince); frames = 0; fpsSince = now; }
+    const f = runtime.currentFrameTime;
+    seek.max = String(total());
+    if (!dragging) seek.value = String(f);
+    $("frame").textContent = `${Math.floor(f + 1e-6)} / ${total()}`;
+    $("time").textContent = formatTime(f / FPS);
+    $("fps").textContent = `${fps.toFixed(0)} fps`;
+    strip.update(f);
+    if (frustum && view === "orbit") frustum = CreateLines("frustum", { points: frustumPoints(), instance: frustum });
+  });
+
+  window.addEventListener("resize", () => engine.resize());
+  engine.runRenderLoop(() => scene.render());
+  await runtime.seekAnimation(Number(params.get("frame") || 0), true);
+  const loadMs = performance.now() - t0;
+  setStatus("");
+
+  const rendered = () => new Promise((resolve) => scene.onAfterRenderObservable.addOnce(() => resolve()));
+  const settle = async () => { await rendered(); await rendered(); };
+
+  // --- the read-only test hook: reads state, and drives only what a user could click
+  window.choreocamPlayer = Object.freeze({
+    version: 1,
+    loadMs,
+    hasCamera: cameraTrack,
+    hasPhysics: usePhysics && model !== null,
+    frame: () => runtime.currentFrameTime,
+    duration: () => runtime.animationFrameTimeDuration,
+    playing: () => runtime.isAnimationPlaying,
+    audioTime: () => (audio ? audio.songTime : null),
+    musicOffsetSeconds: () => (audio ? audio.offset : null),
+    seek: async (frame) => { await runtime.seekAnimation(frame, true); await settle(); return runtime.currentFrameTime; },
+    play: () => runtime.playAnimation(),
+    pause: () => runtime.pauseAnimation(),
+    setPhysics: (on) => setPhysics(Boolean(on)),
+    setView: (v) => setView(v),
+    view: () => view,
+    camera: () => cameraPose(mmdCamera),
+    canvasSize: () => [engine.getRenderWidth(), engine.getRenderHeight()],
+    boneNames: () => (model ? model.runtimeBones.map((b) => b.name) : []),
+    bone: (name) => {
+      if (!model) return null;
+      const b = model.runtimeBones.find((x) => x.name === name);
+      if (!b) return null;
+      const v = b.getWorldTranslationToRef(new Vector3());
+      return [v.x, v.y, v.z];
+    },
+    fps: () => fps,
+    settle,
+  });
+  document.body.dataset.ready = "1";
+}
+
+main().catch((err) => {
+  console.error(err);
+  setStatus(`could not load: ${err && err.message ? err.message : err}`, true);
+  document.body.dataset.ready = "error";
+  window.choreocamPlayer = Object.freeze({ version: 1, error: String(err && err.message ? err.message : err) });
+});
