@@ -16,10 +16,13 @@ import { CreateLines } from "@babylonjs/core/Meshes/Builders/linesBuilder";
 import { CreateGround } from "@babylonjs/core/Meshes/Builders/groundBuilder";
 import { StandardMaterial } from "@babylonjs/core/Materials/standardMaterial";
 import { LoadAssetContainerAsync } from "@babylonjs/core/Loading/sceneLoader";
+import "babylon-mmd/esm/Loader/mmdModelLoader"; // registers the MMD material builder
+import "babylon-mmd/esm/Loader/mmdStandardMaterial";
 import "babylon-mmd/esm/Loader/pmxLoader";
 import "babylon-mmd/esm/Loader/pmdLoader";
 import "babylon-mmd/esm/Loader/mmdOutlineRenderer";
 import "babylon-mmd/esm/Runtime/Animation/mmdRuntimeCameraAnimation";
+import "babylon-mmd/esm/Runtime/mmdRuntimeShared"; // the default material proxy (material morphs)
 import "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmRuntimeModelAnimation";
 import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
 import { MmdCamera } from "babylon-mmd/esm/Runtime/mmdCamera";
@@ -76,9 +79,9 @@ async function main() {
   scene.ambientColor = new Color3(0.5, 0.5, 0.5);
 
   const hemi = new HemisphericLight("hemi", new Vector3(0, 1, 0), scene);
-  hemi.intensity = 0.35;
-  const sun = new DirectionalLight("sun", new Vector3(0.5, -1, 1), scene); // MMD's default light
-  sun.intensity = 0.8;
+  hemi.intensity = 0.3;
+  const sun = new DirectionalLight("sun", new Vector3(0.5, -1, 1), scene); // MMD's default light and colour
+  sun.intensity = 0.7;
 
   const ground = CreateGround("ground", { width: 120, height: 120 }, scene);
   const groundMat = new StandardMaterial("groundMat", scene);
@@ -100,7 +103,19 @@ async function main() {
   const wasm = await GetMmdWasmInstance(new MmdWasmInstanceTypeSPR());
   const runtime = new MmdWasmRuntime(wasm, scene, usePhysics ? new MmdWasmPhysics(scene) : null);
   runtime.loggingEnabled = false;
+  let audio = null;
   runtime.register(scene);
+  // babylon-mmd follows the song only to within 0.05 s (1.5 frames); after its step, pull the motion the rest
+  // of the way, a fifth of the gap per rendered frame. The clock is read here too: the frame this render
+  // shows and the song's time as it is computed. _currentFrameTime is the runtime's clock in 30-fps frames
+  // (babylon-mmd 1.3.0, pinned; the browser test fails if it moves).
+  let clock = { frame: 0, audio: null };
+  scene.onBeforeAnimationsObservable.add(() => {
+    clock = { frame: runtime.currentFrameTime, audio: audio ? audio.songTime : null };
+    if (audio === null || !runtime.isAnimationPlaying || clock.audio === null) return;
+    const gap = audio.currentTime * FPS - runtime._currentFrameTime;
+    if (Math.abs(gap) > 0.1 && Math.abs(gap) < 15) runtime._currentFrameTime += 0.2 * gap;
+  });
 
   let model = null;
   if (manifest.model) {
@@ -131,7 +146,6 @@ async function main() {
     cameraTrack = true;
   }
 
-  let audio = null;
   if (manifest.music) {
     setStatus("loading the song…");
     const inner = new StreamAudioPlayer(scene);
@@ -259,6 +273,7 @@ async function main() {
     duration: () => runtime.animationFrameTimeDuration,
     playing: () => runtime.isAnimationPlaying,
     audioTime: () => (audio ? audio.songTime : null),
+    clock: () => clock, // the motion frame shown by the last render, and the song's time then (null: silent)
     musicOffsetSeconds: () => (audio ? audio.offset : null),
     seek: async (frame) => { await runtime.seekAnimation(frame, true); await settle(); return runtime.currentFrameTime; },
     play: () => runtime.playAnimation(),
