@@ -109,3 +109,32 @@ def test_bad_folders_and_ports(tmp_path):
     with pytest.raises(UsageError, match="--port must be an integer"):
         ViewerServer(tmp_path, port=70000)
     assert resolve_under(tmp_path, "") is None and resolve_under(tmp_path, "/etc/passwd") is None
+
+
+def test_mounts_serve_a_folder_or_one_file_by_name_and_the_manifest(tmp_path: Path) -> None:
+    model_dir, other = tmp_path / "model", tmp_path / "other"
+    (model_dir / "tex").mkdir(parents=True)
+    other.mkdir()
+    (model_dir / "m.pmx").write_bytes(b"PMX ")
+    (model_dir / "tex" / "a.png").write_bytes(b"\x89PNG")
+    (other / "song.mp3").write_bytes(b"ID3" + bytes(100))
+    (other / "private.txt").write_text("no")
+    with ViewerServer(None, None, mounts={"model": model_dir, "music": other / "song.mp3"},
+                      manifest=b'{"title": "x"}') as server:
+        resp, body = _get(server, "/ext/model/tex/a.png")
+        assert resp.status == 200 and body == b"\x89PNG" and resp.getheader("Content-Type") == "image/png"
+        assert _get(server, "/ext/music/song.mp3")[0].getheader("Content-Type") == "audio/mpeg"
+        for path in ("/ext/music/private.txt", "/ext/music/", "/ext/music", "/ext/model/../other/private.txt",
+                     "/ext/model/tex/../../other/song.mp3", "/ext/none/a.png", "/files/m.pmx", "/player/x.js", "/"):
+            assert _get(server, path)[0].status == 404, path
+        resp, body = _get(server, "/manifest.json")
+        assert resp.status == 200 and body == b'{"title": "x"}'
+    with ViewerServer(tmp_path, None) as server:  # no manifest given: none served
+        assert _get(server, "/manifest.json")[0].status == 404
+
+
+def test_bad_mounts_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="mount name 'a/b'"):
+        ViewerServer(tmp_path, mounts={"a/b": tmp_path})
+    with pytest.raises(UsageError, match="missing.wav: the mounted file or folder does not exist"):
+        ViewerServer(tmp_path, mounts={"music": tmp_path / "missing.wav"})

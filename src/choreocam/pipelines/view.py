@@ -32,7 +32,7 @@ from typing import Any
 from choreocam.core.errors import ConfigError, UsageError
 from choreocam.core.paths import PathLike, atomic_write_text, require_file
 
-__all__ = ["VIEWER_FILE", "VIEWER_FORMAT", "VIEWER_VERSION", "ViewerPlan", "bundle_dir", "plan_view",
+__all__ = ["VIEWER_FILE", "VIEWER_FORMAT", "VIEWER_VERSION", "ViewerPlan", "bundle_dir", "camera_cut_frames", "plan_view",
            "serve_viewer", "viewer_manifest", "write_viewer_manifest"]
 
 VIEWER_FILE = "viewer.json"
@@ -196,7 +196,8 @@ def _report_cuts(path: Path) -> list[int]:
     return [int(c) for c in cuts if isinstance(c, int | float)] if isinstance(cuts, list) else []
 
 
-def _vmd_frames(path: Path, what: str) -> int:
+def _vmd_keys(path: Path, what: str) -> Any:
+    """The bone (``motion``) or camera keys of a VMD, refused when it has none."""
     from choreocam.formats.vmd import read_vmd
 
     vmd = read_vmd(path)
@@ -204,7 +205,15 @@ def _vmd_frames(path: Path, what: str) -> int:
     if len(keys) == 0:
         raise UsageError(f"{path}: not a {'camera' if what == 'camera' else 'dance'} VMD (it has no "
                          f"{'camera' if what == 'camera' else 'bone'} keys)")
-    return int(keys["frame"].max()) + 1
+    return keys
+
+
+def camera_cut_frames(keys: Any) -> list[int]:
+    """Frames where a camera cuts: a key one frame after the previous key (MMD's convention)."""
+    import numpy as np
+
+    frames = np.unique(np.asarray(keys["frame"], np.int64))
+    return [int(f) for f in frames[1:][np.diff(frames) == 1]]
 
 
 def plan_view(folder: PathLike | None = None, *, model: PathLike | None = None, motion: PathLike | None = None,
@@ -243,9 +252,12 @@ def plan_view(folder: PathLike | None = None, *, model: PathLike | None = None, 
                          "dance VMD or camera VMD (give --motion and/or --camera)")
     if music_offset is not None:
         offset = int(music_offset)
+    camera_keys = None
     for name in ("motion", "camera"):
         if files[name] is not None:
-            frames = max(frames, _vmd_frames(files[name], name))
+            keys = _vmd_keys(files[name], name)
+            frames = max(frames, int(keys["frame"].max()) + 1)
+            camera_keys = keys if name == "camera" else camera_keys
     if not title:
         title = (files["music"] or files["motion"] or files["camera"]).name  # type: ignore[union-attr]
     plan = ViewerPlan(root=root, files=files, music_offset_frames=offset, frames=frames, title=str(title))
@@ -253,6 +265,8 @@ def plan_view(folder: PathLike | None = None, *, model: PathLike | None = None, 
         plan.shots = _shots_in_frames(files["shots"])
     if files["report"] is not None:
         plan.cuts = _report_cuts(files["report"])
+    if not plan.shots and not plan.cuts and camera_keys is not None:
+        plan.cuts = camera_cut_frames(camera_keys)
     if files["model"] is None:
         from choreocam.convert.mannequin import build_mannequin
         from choreocam.formats.pmx import write_pmx
@@ -290,8 +304,8 @@ def _assign_urls(plan: ViewerPlan) -> None:
 
 def serve_viewer(folder: PathLike | None = None, *, model: PathLike | None = None, motion: PathLike | None = None,
                  camera: PathLike | None = None, music: PathLike | None = None, music_offset: int | None = None,
-                 shots: PathLike | None = None, port: int = 0, open_browser: bool = True, announce: Callable[[str], None] = print,
-                 stop: threading.Event | None = None) -> None:
+                 shots: PathLike | None = None, port: int = 0, open_browser: bool = True,
+                 announce: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
     """Serve the player for a folder or files (:func:`plan_view`) until Ctrl-C (or ``stop`` is set).
 
     ``announce`` is called once with the page's URL, when the server is listening.

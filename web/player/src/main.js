@@ -12,7 +12,7 @@ import { HemisphericLight } from "@babylonjs/core/Lights/hemisphericLight";
 import { DirectionalLight } from "@babylonjs/core/Lights/directionalLight";
 import { Color3, Color4 } from "@babylonjs/core/Maths/math.color";
 import { Matrix, Vector3 } from "@babylonjs/core/Maths/math.vector";
-import { CreateLines } from "@babylonjs/core/Meshes/Builders/linesBuilder";
+import { CreateLineSystem, CreateLines } from "@babylonjs/core/Meshes/Builders/linesBuilder";
 import { CreateGround } from "@babylonjs/core/Meshes/Builders/groundBuilder";
 import { StandardMaterial } from "@babylonjs/core/Materials/standardMaterial";
 import { LoadAssetContainerAsync } from "@babylonjs/core/Loading/sceneLoader";
@@ -161,21 +161,26 @@ async function main() {
   }
   if (manifest.frames) runtime.setManualAnimationDuration(Math.max(manifest.frames - 1, runtime.animationFrameTimeDuration));
 
-  // --- the camera's frustum and path, drawn in the orbit view
-  const pathPoints = [];
+  // --- the camera's frustum and path, drawn in the orbit view; the path breaks at cuts (a key one frame
+  // after the previous one, MMD's convention)
+  const pathLines = [];
   if (cameraTrack) {
+    const keys = Array.from(cameraAnimation.cameraTrack.frameNumbers);
+    const cutFrames = keys.filter((f, i) => i > 0 && f - keys[i - 1] === 1);
     const probe = new MmdCamera("probe", new Vector3(0, 10, 0), scene, false);
     probe.setRuntimeAnimation(probe.createRuntimeAnimation(cameraAnimation));
     const end = mmdCamera.animationFrameTimeDuration;
-    const step = Math.max(1, Math.floor(end / 4000));
+    const step = Math.max(1, Math.ceil(end / 6000));
+    let line = [], c = 0;
     for (let f = 0; f <= end; f += step) {
+      while (c < cutFrames.length && cutFrames[c] <= f) { if (line.length > 1) pathLines.push(line); line = []; c++; }
       probe.animate(f);
-      const p = cameraPose(probe).position;
-      pathPoints.push(new Vector3(p[0], p[1], p[2]));
+      line.push(Vector3.FromArray(cameraPose(probe).position));
     }
+    if (line.length > 1) pathLines.push(line);
     probe.dispose();
   }
-  const path = pathPoints.length > 1 ? CreateLines("cameraPath", { points: pathPoints }, scene) : null;
+  const path = pathLines.length > 0 ? CreateLineSystem("cameraPath", { lines: pathLines }, scene) : null;
   if (path) path.color = new Color3(0.95, 0.75, 0.2);
   const frustumPoints = () => {
     const pose = cameraPose(mmdCamera);
@@ -239,9 +244,10 @@ async function main() {
     if (e.code === "KeyC" && cameraTrack) setView(view === "camera" ? "orbit" : "camera");
   });
 
-  let frames = 0, fpsSince = performance.now(), fps = 0;
+  let frames = 0, fpsSince = performance.now(), fps = 0, renders = 0;
   scene.onAfterRenderObservable.add(() => {
     frames++;
+    renders++;
     const now = performance.now();
     if (now - fpsSince >= 1000) { fps = frames * 1000 / (now - fpsSince); frames = 0; fpsSince = now; }
     const f = runtime.currentFrameTime;
@@ -292,6 +298,7 @@ async function main() {
       return [v.x, v.y, v.z];
     },
     fps: () => fps,
+    renders: () => renders,
     settle,
   });
   document.body.dataset.ready = "1";
