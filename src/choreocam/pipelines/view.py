@@ -32,8 +32,8 @@ from typing import Any
 from choreocam.core.errors import ConfigError, UsageError
 from choreocam.core.paths import PathLike, atomic_write_text, require_file
 
-__all__ = ["VIEWER_FILE", "VIEWER_FORMAT", "VIEWER_VERSION", "ViewerPlan", "bundle_dir", "camera_cut_frames", "plan_view",
-           "serve_viewer", "viewer_manifest", "write_viewer_manifest"]
+__all__ = ["VIEWER_FILE", "VIEWER_FORMAT", "VIEWER_VERSION", "ViewerPlan", "bundle_dir", "camera_cut_frames",
+           "plan_view", "serve_viewer", "viewer_manifest", "write_viewer_manifest"]
 
 VIEWER_FILE = "viewer.json"
 VIEWER_FORMAT = "choreocam-viewer"
