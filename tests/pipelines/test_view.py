@@ -145,6 +145,7 @@ def test_the_shipped_bundle_is_complete_small_and_licensed() -> None:
     notices = (folder / "NOTICES.txt").read_text()
     assert "babylon-mmd 1.3.0 — MIT" in notices and "@babylonjs/core 9.15.0 — Apache-2.0" in notices
     assert "Permission is hereby granted" in notices and "Apache License" in notices
+    assert "Bullet Continuous Collision Detection and Physics Library" in notices  # compiled into the wasm
     html = (folder / "index.html").read_text()
     assert 'src="/player/player.js"' in html and "http" not in html
     lock = json.loads((Path(__file__).resolve().parents[2] / "web/player/package-lock.json").read_text())

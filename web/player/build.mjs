@@ -43,6 +43,10 @@ for (const name of [...packages.keys()].sort()) {
   notices += `${typeof pkg.repository === "object" ? pkg.repository.url : pkg.repository || pkg.homepage || ""}\n\n`;
   if (licenceFile) notices += fs.readFileSync(path.join(dir, licenceFile), "utf8").trim() + "\n\n";
 }
+// compiled into the wasm without a licence file of its own in the package
+for (const f of fs.readdirSync(path.join(here, "licenses")).sort()) {
+  notices += `${"=".repeat(78)}\n` + fs.readFileSync(path.join(here, "licenses", f), "utf8").trim() + "\n\n";
+}
 fs.writeFileSync(path.join(out, "NOTICES.txt"), notices);
 
 let total = 0;
