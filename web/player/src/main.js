@@ -25,6 +25,7 @@ import "babylon-mmd/esm/Runtime/Animation/mmdRuntimeCameraAnimation";
 import "babylon-mmd/esm/Runtime/mmdRuntimeShared"; // the default material proxy (material morphs)
 import "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmRuntimeModelAnimation";
 import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
+import { PmdReader } from "babylon-mmd/esm/Loader/Parser/pmdReader";
 import { MmdCamera } from "babylon-mmd/esm/Runtime/mmdCamera";
 import { MmdWasmRuntime } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmRuntime";
 import { GetMmdWasmInstance } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmInstance";
@@ -67,7 +68,38 @@ function cameraPose(camera) {
   };
 }
 
+/** babylon-mmd 1.3.0 gives PMD knees PMX Editor's limit table (-180..-0.5) in degrees where its IK solver reads
+ * radians, so a PMD model's knees never straighten past -0.5 rad (-28.6°). The same table in radians; a table
+ * already in radians (a fixed release) is left alone. */
+function fixPmdKneeLimits() {
+  const table = PmdReader._IkAngleLimitTable;
+  if (!(table instanceof Map)) return;
+  for (const [name, limits] of table) {
+    if (limits.some((v) => Math.abs(v) > 2 * Math.PI)) table.set(name, limits.map((v) => (v * Math.PI) / 180));
+  }
+}
+
+/** True when a VMD's bone keys carry MMD's "physics off" mark (bytes 2-3 of the interpolation block: 0x63 0x0F). */
+function hasPhysicsOffMarks(bytes) {
+  const view = new DataView(bytes);
+  if (bytes.byteLength < 54) return false;
+  const count = view.getUint32(50, true);
+  for (let i = 0, at = 54; i < count && at + 111 <= bytes.byteLength; i++, at += 111) {
+    if (view.getUint8(at + 47 + 2) === 0x63 && view.getUint8(at + 47 + 3) === 0x0f) return true;
+  }
+  return false;
+}
+
+/** Older VMDs hold interpolation bytes where newer ones hold the physics toggle; babylon-mmd 1.3.0 reads those
+ * as "physics off" for every bone, and the hair never swings. MMD plays them with physics on: a file without a
+ * single "off" mark gets every key on. */
+function keepPhysicsOnForOldVmd(animation, bytes) {
+  if (hasPhysicsOffMarks(bytes)) return;
+  for (const track of [...animation.boneTracks, ...animation.movableBoneTracks]) track.physicsToggles.fill(1);
+}
+
 async function main() {
+  fixPmdKneeLimits();
   const manifest = await fetchManifest();
   document.title = manifest.title ? `${manifest.title} · choreocam` : "choreocam player";
   $("title").textContent = manifest.title || "";
@@ -131,7 +163,9 @@ async function main() {
   vmdLoader.loggingEnabled = false;
   if (manifest.motion && model) {
     setStatus("loading the dance…");
-    const animation = await vmdLoader.loadAsync("dance", manifest.motion);
+    const bytes = await (await fetch(manifest.motion)).arrayBuffer();
+    const animation = await vmdLoader.loadFromBufferAsync("dance", bytes);
+    keepPhysicsOnForOldVmd(animation, bytes);
     const handle = model.createRuntimeAnimation(new MmdWasmAnimation(animation, wasm, scene));
     model.setRuntimeAnimation(handle);
   }
@@ -297,6 +331,10 @@ async function main() {
       const v = b.getWorldTranslationToRef(new Vector3());
       return [v.x, v.y, v.z];
     },
+    bonePositions: () => (model ? model.runtimeBones.map((b) => {
+      const v = b.getWorldTranslationToRef(new Vector3());
+      return [v.x, v.y, v.z];
+    }) : []),
     fps: () => fps,
     renders: () => renders,
     settle,

@@ -1,0 +1,86 @@
+"""The browser player on the real WAVEFILE dance, camera and song with miku_v2.pmd (skips without
+../shared/samples): the camera against ``camera sample``, the bones against ``motion bake`` with physics off,
+and Bullet physics moving the hair when on."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from choreocam.cli.main import main
+from choreocam.formats.vmd import read_vmd
+from choreocam.pipelines.view import camera_cut_frames
+from tests.conftest import sample_file
+from tests.render.browser import browser_page, chromium_path, serving
+
+FLIP = np.array([1.0, 1.0, -1.0])  # babylon's left-handed frame → choreocam's right-handed one
+#: Where babylon-mmd 1.3.0 and choreocam's playback differ for known reasons (tools/mmd-reference/README.md):
+#: PMD IK-tip helper bones, the PMD eye bones (type 5 rotation influence), and the legs' IK (two solvers).
+KNOWN = ("ＩＫ先", "目", "ひざ", "足首", "つま先")
+
+
+@pytest.fixture(scope="module")
+def wavefile(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    chromium_path()
+    files = {"model": sample_file("mmd", "models", "default", "miku_v2.pmd"),
+             "motion": sample_file("mmd", "wavefile", "wavefile_v2.vmd"),
+             "camera": sample_file("mmd", "wavefile", "wavefile_camera.vmd"),
+             "music": sample_file("mmd", "wavefile", "wavefile_short.mp3")}
+    d = tmp_path_factory.mktemp("wavefile")
+    assert main(["camera", "sample", str(files["camera"]), "-o", str(d / "camera.npz")]) == 0
+    assert main(["motion", "bake", "--motion", str(files["motion"]), "--model", str(files["model"]),
+                 "-o", str(d / "bake.npz")]) == 0
+    return {"files": files, "camera": np.load(d / "camera.npz"), "bake": np.load(d / "bake.npz")}
+
+
+def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None:
+    cam, bake = wavefile["camera"], wavefile["bake"]
+    names = [str(n) for n in bake["bone_names"]]
+    cuts = camera_cut_frames(read_vmd(wavefile["files"]["camera"]).cameras)
+    frames = sorted({f for c in cuts[:6] for f in (c - 1, c)} | {5, 100, 777, 1401, 2000, 2500})
+    with serving(None, **wavefile["files"], music_offset=160) as url, \
+            browser_page(url, width=320, height=260, query="?physics=0") as (page, _):
+        assert page.evaluate("window.choreocamPlayer.boneNames()") == names
+        worst_cam = [0.0, 0.0]
+        worst = {}
+        for f in frames:
+            assert page.evaluate("f => window.choreocamPlayer.seek(f)", f) == f
+            c = page.evaluate("window.choreocamPlayer.camera()")
+            worst_cam[0] = max(worst_cam[0], float(np.abs(np.array(c["position"]) * FLIP - cam["eye"][f]).max()))
+            fwd = np.array(c["forward"]) * FLIP
+            angle = math.degrees(math.acos(min(1.0, float(np.dot(fwd, cam["z_axis"][f])))))
+            worst_cam[1] = max(worst_cam[1], angle, abs(c["fov"] - float(cam["fov"][f])))
+            got = np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
+            err = np.abs(got - bake["positions"][f]).max(axis=1)
+            for n, e in zip(names, err, strict=True):
+                worst[n] = max(worst.get(n, 0.0), float(e))
+    assert worst_cam[0] < 1e-3 and worst_cam[1] < 0.05, worst_cam
+    body = {n: e for n, e in worst.items() if not any(k in n for k in KNOWN)}
+    assert len(body) > 100 and max(body.values()) < 1e-3, sorted(body.items(), key=lambda kv: -kv[1])[:5]
+    # the page's fix of babylon-mmd's PMD knee limits (degrees read as radians): without it, 1.07 units
+    assert max(worst["左ひざ"], worst["右ひざ"]) < 0.05, (worst["左ひざ"], worst["右ひざ"])
+
+
+def test_physics_moves_the_hair_and_stays_bounded(wavefile: dict) -> None:
+    bake = wavefile["bake"]
+    names = [str(n) for n in bake["bone_names"]]
+    tip = names.index("右髪６")
+    with serving(None, **wavefile["files"], music_offset=160) as url, \
+            browser_page(url, width=320, height=260) as (page, _):
+        assert page.evaluate("window.choreocamPlayer.hasPhysics")
+        page.evaluate("f => window.choreocamPlayer.seek(f)", 1400)
+        page.evaluate("window.choreocamPlayer.play()")
+        time.sleep(3.0)
+        page.evaluate("window.choreocamPlayer.pause()")
+        f = round(page.evaluate("window.choreocamPlayer.frame()"))
+        page.evaluate("f => window.choreocamPlayer.seek(f)", f)  # a whole frame, as the bake has them
+        got = np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
+    assert np.isfinite(got).all()
+    rigid = bake["positions"][min(f, len(bake["positions"]) - 1)]
+    moved = float(np.linalg.norm(got[tip] - rigid[tip]))
+    assert 0.2 < moved < 10.0, moved  # the twin tail swings on its own, attached to the head
+    head = names.index("頭")
+    assert float(np.abs(got[head] - rigid[head]).max()) < 0.05  # the animated bones still follow the dance
