@@ -184,3 +184,40 @@ def test_view_command_refuses_bad_input_with_one_line(tmp_path: Path, capsys: py
     assert "nothing to play" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert main(["view", "--motion", str(tmp_path / "none.vmd"), "--no-browser"]) == 2
     assert "none.vmd" in capsys.readouterr().err
+
+
+def test_view_flags_open_the_player_on_what_was_written(film_out: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    import choreocam.pipelines.view as view
+
+    calls: list[tuple] = []
+    monkeypatch.setattr(view, "serve_viewer", lambda folder=None, **kw: calls.append((folder, kw)))
+    song = film_out.parent / "song.wav"
+    cam = tmp_path / "cam.vmd"
+    assert main(["camera", "generate", "--music", str(song), "--motion", str(film_out / "dance.vmd"),
+                 "--music-offset", "12", "-o", str(cam), "--view"]) == 0
+    folder, kw = calls.pop()
+    assert folder is None and kw["camera"] == cam and kw["motion"] == film_out / "dance.vmd"
+    assert kw["music"] == song and kw["music_offset"] == 12 and kw["shots"] == tmp_path / "cam.shots.json"
+    assert kw["open_browser"] is True
+    dance = tmp_path / "dance.vmd"
+    assert main(["dance", "generate", "--music", str(song), "--dancer", "procedural", "-o", str(dance),
+                 "--view"]) == 0
+    folder, kw = calls.pop()
+    assert kw["motion"] == dance and kw["music"] == song and kw.get("camera") is None
+    assert main(["dance", "generate", "--music", str(song), "--dancer", "procedural", "-o",
+                 str(tmp_path / "d.bvh"), "--view"]) == 2
+    assert not (tmp_path / "d.bvh").exists()
+    out = tmp_path / "film2"
+    assert main(["film", str(song), "--no-render", "--quiet", "--dancer", "procedural", "-o", str(out),
+                 "--view"]) == 0
+    assert calls.pop()[0] == out and (out / VIEWER_FILE).is_file()
+    assert main(["view", str(film_out), "--no-browser", "--port", "8123"]) == 0
+    folder, kw = calls.pop()
+    assert folder == film_out and kw["open_browser"] is False and kw["port"] == 8123
+
+
+@pytest.mark.parametrize("port", ["-1", "65536", "abc"])
+def test_view_refuses_a_bad_port(film_out: Path, port: str, capsys: pytest.CaptureFixture) -> None:
+    assert main(["view", str(film_out), "--no-browser", "--port", port]) == 2
+    assert "port" in capsys.readouterr().err.lower()

@@ -901,12 +901,12 @@ def dance_generate_cmd(
     """Generate a dance for a whole song and write it as VMD (MMD), BVH (SMPL skeleton) or AMASS npz."""
     from choreocam.training.dance_run import dance_generate
 
+    if view and output.suffix.lower() != ".vmd":  # refused before any work
+        raise typer.BadParameter("--view plays a .vmd output", param_hint="--view")
     typer.echo(dance_generate(music, checkpoint, output, genre=genre, genre_checkpoint=genre_checkpoint,
                               seconds=seconds, seed=seed, steps=steps, guidance=guidance, model=model, legs=legs,
                               force=force, dancer=dancer, library=library, intensity=intensity))
     if view:
-        if output.suffix.lower() != ".vmd":
-            raise typer.BadParameter("--view plays a .vmd output", param_hint="--view")
         _serve_view(model=model, motion=output, music=music)
 
 
