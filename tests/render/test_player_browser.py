@@ -171,3 +171,45 @@ def test_shot_strip_lists_the_films_shots(page, film_out: Path) -> None:
     assert blocks == [s.get("size", "") if not s.get("kept") else "kept" for s in shots]
     total = page.evaluate("window.choreocamPlayer.duration()")
     assert page.evaluate("document.getElementById('frame').textContent").endswith(f"/ {math.floor(total)}")
+
+
+def test_the_controls_play_step_switch_view_and_seek_by_shot(page, film_out: Path) -> None:
+    hook = "window.choreocamPlayer"
+    _seek(page, 40)
+    page.click("#play")
+    page.wait_for_function(f"{hook}.playing()", timeout=5000)
+    page.keyboard.press("Space")
+    page.wait_for_function(f"!{hook}.playing()", timeout=5000)
+    _seek(page, 40)
+    page.keyboard.press("ArrowRight")
+    page.wait_for_function(f"Math.round({hook}.frame()) === 41", timeout=5000)
+    page.keyboard.press("Shift+ArrowLeft")
+    page.wait_for_function(f"Math.round({hook}.frame()) === 11", timeout=5000)
+    page.select_option("#view", "orbit")
+    assert page.evaluate(f"{hook}.view()") == "orbit"
+    page.keyboard.press("KeyC")
+    assert page.evaluate(f"{hook}.view()") == "camera"
+    shots = json.loads((film_out / "shots.json").read_text())["shots"]
+    start = round(shots[2]["start"] * 30)
+    page.locator("#shots .shot").nth(2).click()
+    page.wait_for_function(f"Math.round({hook}.frame()) === {start}", timeout=5000)
+    page.evaluate(f"{hook}.settle()")
+    assert page.evaluate("document.getElementById('frame').textContent").startswith(f"{start} /")
+
+
+def test_speed_plays_motion_and_song_faster_together(page) -> None:
+    hook = "window.choreocamPlayer"
+    page.select_option("#speed", "2")
+    try:
+        _seek(page, 60)
+        page.evaluate(f"{hook}.play()")
+        time.sleep(1.0)
+        a = page.evaluate(f"[{hook}.clock(), performance.now()]")
+        time.sleep(1.5)
+        b = page.evaluate(f"[{hook}.clock(), performance.now()]")
+        rate = (b[0]["frame"] - a[0]["frame"]) / ((b[1] - a[1]) / 1000)
+        assert 50 < rate < 70, rate  # 2 × 30 frames per second
+        assert b[0]["audio"] is not None and abs(b[0]["frame"] - (b[0]["audio"] * 30 + OFFSET)) < 1.0, b
+    finally:
+        page.evaluate(f"{hook}.pause()")
+        page.select_option("#speed", "1")

@@ -136,17 +136,23 @@ async function main() {
   const runtime = new MmdWasmRuntime(wasm, scene, usePhysics ? new MmdWasmPhysics(scene) : null);
   runtime.loggingEnabled = false;
   let audio = null;
+  // The song is the clock. babylon-mmd 1.3.0 follows it only to within 0.05 s (1.5 frames), and at under 20 fps
+  // (software GL) its check, made before it adds the frame's time, always finds the motion behind and runs it
+  // 10 % fast. So before its step, put its clock (_currentFrameTime, in 30-fps frames) where its step will land
+  // on the song's time: one frame's advance (at the rate its rule will choose) before it. Seeks and jumps of
+  // over half a second are left to it. The browser test fails if this stops holding.
+  scene.onBeforeAnimationsObservable.add(() => {
+    if (audio === null || !runtime.isAnimationPlaying || audio.songTime === null) return;
+    const step = (scene.getEngine().getDeltaTime() / 1000) * runtime.timeScale;
+    const lead = step * 1.1 >= 0.05 && step * 1.1 < 0.5 ? step * 1.1 : step;
+    const target = (audio.currentTime - lead) * FPS;
+    if (lead < 0.5 && Math.abs(target - runtime._currentFrameTime) < 15) runtime._currentFrameTime = target;
+  });
   runtime.register(scene);
-  // babylon-mmd follows the song only to within 0.05 s (1.5 frames); after its step, pull the motion the rest
-  // of the way, a fifth of the gap per rendered frame. The clock is read here too: the frame this render
-  // shows and the song's time as it is computed. _currentFrameTime is the runtime's clock in 30-fps frames
-  // (babylon-mmd 1.3.0, pinned; the browser test fails if it moves).
+  // what the last render showed: its motion frame, and the song's time then (null: silent)
   let clock = { frame: 0, audio: null };
   scene.onBeforeAnimationsObservable.add(() => {
     clock = { frame: runtime.currentFrameTime, audio: audio ? audio.songTime : null };
-    if (audio === null || !runtime.isAnimationPlaying || clock.audio === null) return;
-    const gap = audio.currentTime * FPS - runtime._currentFrameTime;
-    if (Math.abs(gap) > 0.1 && Math.abs(gap) < 15) runtime._currentFrameTime += 0.2 * gap;
   });
 
   let model = null;
