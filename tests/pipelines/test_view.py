@@ -221,3 +221,26 @@ def test_view_flags_open_the_player_on_what_was_written(film_out: Path, tmp_path
 def test_view_refuses_a_bad_port(film_out: Path, port: str, capsys: pytest.CaptureFixture) -> None:
     assert main(["view", str(film_out), "--no-browser", "--port", port]) == 2
     assert "port" in capsys.readouterr().err.lower()
+
+
+def test_view_serves_until_ctrl_c_and_exits_cleanly(film_out: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from choreocam.cli.main import main; "
+                             "sys.exit(main())", "view", str(film_out), "--no-browser"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("choreocam player at http://127.0.0.1:"), line
+        url = line.split(" at ")[1].split()[0]
+        assert _get(url + "manifest.json")[0] == 200
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert out.strip() == "stopped" and err == ""
+    with pytest.raises(urllib.error.URLError):
+        urllib.request.urlopen(url + "manifest.json", timeout=2)  # the port is released

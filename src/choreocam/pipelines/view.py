@@ -329,8 +329,8 @@ def serve_viewer(folder: PathLike | None = None, *, model: PathLike | None = Non
             try:
                 while not waiter.wait(0.25):
                     pass
-            except KeyboardInterrupt:
-                pass
+            except KeyboardInterrupt:  # Ctrl-C: the way to stop it, not an error
+                announce("stopped")
         finally:
             server.close()
     finally:
