@@ -169,7 +169,9 @@ async function main() {
   vmdLoader.loggingEnabled = false;
   if (manifest.motion && model) {
     setStatus("loading the dance…");
-    const bytes = await (await fetch(manifest.motion)).arrayBuffer();
+    const res = await fetch(manifest.motion);
+    if (!res.ok) throw new Error(`${manifest.motion}: HTTP ${res.status}`);
+    const bytes = await res.arrayBuffer();
     const animation = await vmdLoader.loadFromBufferAsync("dance", bytes);
     keepPhysicsOnForOldVmd(animation, bytes);
     const handle = model.createRuntimeAnimation(new MmdWasmAnimation(animation, wasm, scene));
