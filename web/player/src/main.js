@@ -48,6 +48,22 @@ function setStatus(text, isError = false) {
   el.hidden = text === "";
 }
 
+/** A readable reason from what a loader rejected with (an Error, a request, a load-error object). */
+function describeError(err) {
+  if (err === null || err === undefined) return "unknown error";
+  const req = err.request || err.target || err;
+  if (typeof req.status === "number" && req.status >= 400) return `HTTP ${req.status}`;
+  if (err.message) return err.message;
+  if (typeof err === "string") return err;
+  try { return JSON.stringify(err); } catch { return String(err); }
+}
+
+/** Run one loading step; a failure names the file. */
+async function step(what, url, fn) {
+  setStatus(`loading the ${what}…`);
+  try { return await fn(); } catch (err) { throw new Error(`${url}: ${what} did not load (${describeError(err)})`); }
+}
+
 async function fetchManifest() {
   const res = await fetch(params.get("manifest") || "/manifest.json", { cache: "no-store" });
   if (!res.ok) throw new Error(`manifest: HTTP ${res.status}`);
@@ -157,9 +173,8 @@ async function main() {
 
   let model = null;
   if (manifest.model) {
-    setStatus("loading the model…");
-    const container = await LoadAssetContainerAsync(manifest.model, scene,
-      { pluginOptions: { mmdmodel: { loggingEnabled: false } } });
+    const container = await step("model", manifest.model, () => LoadAssetContainerAsync(manifest.model, scene,
+      { pluginOptions: { mmdmodel: { loggingEnabled: false } } }));
     container.addAllToScene();
     const mesh = container.meshes[0];
     model = runtime.createMmdModel(mesh, { buildPhysics: usePhysics });
@@ -168,11 +183,12 @@ async function main() {
   const vmdLoader = new VmdLoader(scene);
   vmdLoader.loggingEnabled = false;
   if (manifest.motion && model) {
-    setStatus("loading the dance…");
-    const res = await fetch(manifest.motion);
-    if (!res.ok) throw new Error(`${manifest.motion}: HTTP ${res.status}`);
-    const bytes = await res.arrayBuffer();
-    const animation = await vmdLoader.loadFromBufferAsync("dance", bytes);
+    const [bytes, animation] = await step("dance", manifest.motion, async () => {
+      const res = await fetch(manifest.motion);
+      if (!res.ok) throw new Error(`HTTP ${res.status}`);
+      const buffer = await res.arrayBuffer();
+      return [buffer, await vmdLoader.loadFromBufferAsync("dance", buffer)];
+    });
     keepPhysicsOnForOldVmd(animation, bytes);
     const handle = model.createRuntimeAnimation(new MmdWasmAnimation(animation, wasm, scene));
     model.setRuntimeAnimation(handle);
@@ -181,8 +197,7 @@ async function main() {
   let cameraTrack = false;
   let cameraAnimation = null;
   if (manifest.camera) {
-    setStatus("loading the camera…");
-    cameraAnimation = await vmdLoader.loadAsync("camera", manifest.camera);
+    cameraAnimation = await step("camera", manifest.camera, () => vmdLoader.loadAsync("camera", manifest.camera));
     mmdCamera.setRuntimeAnimation(mmdCamera.createRuntimeAnimation(cameraAnimation));
     runtime.addAnimatable(mmdCamera);
     cameraTrack = true;
