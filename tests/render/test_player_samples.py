@@ -64,23 +64,35 @@ def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None
     assert max(worst["左ひざ"], worst["右ひざ"]) < 0.05, (worst["左ひざ"], worst["右ひざ"])
 
 
-def test_physics_moves_the_hair_and_stays_bounded(wavefile: dict) -> None:
+def _hair_after_playing(page, seconds: float) -> tuple[int, np.ndarray]:
+    page.evaluate("window.choreocamPlayer.play()")
+    time.sleep(seconds)
+    page.evaluate("window.choreocamPlayer.pause()")
+    f = round(page.evaluate("window.choreocamPlayer.frame()"))
+    page.evaluate("f => window.choreocamPlayer.seek(f)", f)  # a whole frame, as the bake has them
+    return f, np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
+
+
+def test_physics_moves_the_hair_stays_bounded_and_switches_off(wavefile: dict) -> None:
     bake = wavefile["bake"]
     names = [str(n) for n in bake["bone_names"]]
-    tip = names.index("右髪６")
+    tip, head = names.index("右髪６"), names.index("頭")
+    length = float(np.linalg.norm(bake["positions"][0, tip] - bake["positions"][0, head]))
     with serving(None, **wavefile["files"], music_offset=160) as url, \
             browser_page(url, width=320, height=260) as (page, _):
         assert page.evaluate("window.choreocamPlayer.hasPhysics")
         page.evaluate("f => window.choreocamPlayer.seek(f)", 1400)
-        page.evaluate("window.choreocamPlayer.play()")
-        time.sleep(3.0)
-        page.evaluate("window.choreocamPlayer.pause()")
-        f = round(page.evaluate("window.choreocamPlayer.frame()"))
-        page.evaluate("f => window.choreocamPlayer.seek(f)", f)  # a whole frame, as the bake has them
-        got = np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
-    assert np.isfinite(got).all()
-    rigid = bake["positions"][min(f, len(bake["positions"]) - 1)]
-    moved = float(np.linalg.norm(got[tip] - rigid[tip]))
-    assert 0.2 < moved < 10.0, moved  # the twin tail swings on its own, attached to the head
-    head = names.index("頭")
-    assert float(np.abs(got[head] - rigid[head]).max()) < 0.05  # the animated bones still follow the dance
+        runs = {}
+        for state, seconds in (("on", 3.0), ("off", 1.5), ("on again", 3.0)):
+            page.evaluate("on => window.choreocamPlayer.setPhysics(on)", state != "off")
+            runs[state] = _hair_after_playing(page, seconds)
+    for state, (f, got) in runs.items():
+        rigid = bake["positions"][f]
+        assert np.isfinite(got).all(), state
+        assert float(np.abs(got[head] - rigid[head]).max()) < 0.05, state  # the animated bones follow the dance
+        moved = float(np.linalg.norm(got[tip] - rigid[tip]))
+        reach = float(np.linalg.norm(got[tip] - got[head]))
+        if state == "off":  # every body follows its bone: the twin tail is where choreocam's playback puts it
+            assert moved < 1e-3, moved
+        else:  # the twin tail swings on its own, still attached to the head
+            assert moved > 0.2 and 0.5 * length < reach < 1.5 * length, (state, moved, reach, length)

@@ -180,6 +180,8 @@ async function main() {
     model = runtime.createMmdModel(mesh, { buildPhysics: usePhysics });
   }
 
+  let wasmAnimation = null; // the dance in wasm memory, whose per-key physics toggles the runtime reads
+  let fileToggles = null; // the toggles as the file has them, to restore when physics comes back on
   const vmdLoader = new VmdLoader(scene);
   vmdLoader.loggingEnabled = false;
   if (manifest.motion && model) {
@@ -190,8 +192,9 @@ async function main() {
       return [buffer, await vmdLoader.loadFromBufferAsync("dance", buffer)];
     });
     keepPhysicsOnForOldVmd(animation, bytes);
-    const handle = model.createRuntimeAnimation(new MmdWasmAnimation(animation, wasm, scene));
-    model.setRuntimeAnimation(handle);
+    fileToggles = [...animation.boneTracks, ...animation.movableBoneTracks].map((t) => Uint8Array.from(t.physicsToggles));
+    wasmAnimation = new MmdWasmAnimation(animation, wasm, scene);
+    model.setRuntimeAnimation(model.createRuntimeAnimation(wasmAnimation));
   }
 
   let cameraTrack = false;
@@ -269,8 +272,14 @@ async function main() {
   const physicsBox = $("physics");
   physicsBox.checked = usePhysics;
   physicsBox.disabled = !usePhysics || model === null;
+  // Off: every rigid body follows its bone (the dance's keys set the bodies' states each frame, so the keys'
+  // toggles go off too); on: the file's toggles again, bodies restarted from the current pose.
   const setPhysics = (on) => {
     if (!model || !usePhysics) return;
+    if (wasmAnimation !== null) {
+      const tracks = [...wasmAnimation.boneTracks, ...wasmAnimation.movableBoneTracks];
+      tracks.forEach((t, i) => (on ? t.physicsToggles.set(fileToggles[i]) : t.physicsToggles.fill(0)));
+    }
     model.rigidBodyStates.fill(on ? 1 : 0);
     if (on) model.initializePhysics();
     physicsBox.checked = on;
