@@ -217,15 +217,12 @@ def test_speed_plays_motion_and_song_faster_together(page) -> None:
 
 @pytest.mark.parametrize(("broken", "named"), [("camera", "/files/missing.vmd: camera did not load (HTTP 404)"),
                                                ("motion", "/files/dance.vmd: dance did not load")])
-def test_a_file_that_does_not_load_is_named_on_the_page(tmp_path: Path, film_out: Path, broken: str,
+def test_a_file_that_does_not_load_is_named_on_the_page(page, tmp_path: Path, film_out: Path, broken: str,
                                                         named: str) -> None:
     import shutil
 
-    from playwright.sync_api import sync_playwright
-
     from choreocam.pipelines.view import bundle_dir
     from choreocam.render.web_server import ViewerServer
-    from tests.render.browser import CHROMIUM_ARGS
 
     shutil.copy(film_out / "model.pmx", tmp_path / "model.pmx")
     shutil.copy(film_out / "camera.vmd", tmp_path / "camera.vmd")
@@ -234,15 +231,13 @@ def test_a_file_that_does_not_load_is_named_on_the_page(tmp_path: Path, film_out
                 "motion": "/files/dance.vmd" if broken == "motion" else None,
                 "camera": "/files/missing.vmd" if broken == "camera" else "/files/camera.vmd",
                 "music": None, "music_offset_frames": 0, "shots": [], "cuts": []}
-    with ViewerServer(tmp_path, bundle_dir(), manifest=json.dumps(manifest).encode()) as server, \
-            sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium_path(), headless=True, args=list(CHROMIUM_ARGS))
+    with ViewerServer(tmp_path, bundle_dir(), manifest=json.dumps(manifest).encode()) as server:
+        other = page.context.browser.new_page()  # a second viewer in the same browser
         try:
-            page = browser.new_page()
-            page.goto(server.url)
-            page.wait_for_function("document.body.dataset.ready", timeout=60000)
-            assert page.evaluate("document.body.dataset.ready") == "error"
-            status = page.evaluate("document.getElementById('status').textContent")
+            other.goto(server.url)
+            other.wait_for_function("document.body.dataset.ready", timeout=60000)
+            assert other.evaluate("document.body.dataset.ready") == "error"
+            status = other.evaluate("document.getElementById('status').textContent")
             assert status.startswith("could not load: " + named), status
         finally:
-            browser.close()
+            other.close()
