@@ -17,9 +17,9 @@ from tests.conftest import sample_file
 from tests.render.browser import browser_page, chromium_path, serving
 
 FLIP = np.array([1.0, 1.0, -1.0])  # babylon's left-handed frame → choreocam's right-handed one
-#: Where babylon-mmd 1.3.0 and choreocam's playback differ for known reasons (tools/mmd-reference/README.md):
-#: PMD IK-tip helper bones, the PMD eye bones (type 5 rotation influence), and the legs' IK (two solvers).
-KNOWN = ("ＩＫ先", "目", "ひざ", "足首", "つま先")
+#: Where babylon-mmd 1.3.0 and choreocam's playback still differ: PMD IK-tip helper bones (invisible, unweighted),
+#: and the legs' IK, within the 0.03 units two correct CCD solvers differ by (tools/mmd-reference/README.md).
+KNOWN = ("ＩＫ先", "ひざ", "足首", "つま先")
 
 
 @pytest.fixture(scope="module")
@@ -59,9 +59,11 @@ def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None
                 worst[n] = max(worst.get(n, 0.0), float(e))
     assert worst_cam[0] < 1e-3 and worst_cam[1] < 0.05, worst_cam
     body = {n: e for n, e in worst.items() if not any(k in n for k in KNOWN)}
-    assert len(body) > 100 and max(body.values()) < 1e-3, sorted(body.items(), key=lambda kv: -kv[1])[:5]
+    assert len(body) >= 120 and max(body.values()) < 1e-3, sorted(body.items(), key=lambda kv: -kv[1])[:5]
+    # the page's fix of the PMD eye bones (type 5: follow 両目 fully; babylon-mmd gave them 目先): 0.08 without it
+    assert max(worst["左目"], worst["右目"], worst["左目先"], worst["右目先"]) < 1e-3
     # the page's fix of babylon-mmd's PMD knee limits (degrees read as radians): without it, 1.07 units
-    assert max(worst["左ひざ"], worst["右ひざ"]) < 0.05, (worst["左ひざ"], worst["右ひざ"])
+    assert max(worst[n] for n in worst if any(k in n for k in ("ひざ", "足首", "つま先"))) < 0.05
 
 
 def _hair_after_playing(page, seconds: float) -> tuple[int, np.ndarray]:

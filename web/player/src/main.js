@@ -26,6 +26,7 @@ import "babylon-mmd/esm/Runtime/mmdRuntimeShared"; // the default material proxy
 import "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmRuntimeModelAnimation";
 import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
 import { PmdReader } from "babylon-mmd/esm/Loader/Parser/pmdReader";
+import { PmxObject } from "babylon-mmd/esm/Loader/Parser/pmxObject";
 import { MmdCamera } from "babylon-mmd/esm/Runtime/mmdCamera";
 import { MmdWasmRuntime } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmRuntime";
 import { GetMmdWasmInstance } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmInstance";
@@ -114,8 +115,34 @@ function keepPhysicsOnForOldVmd(animation, bytes) {
   for (const track of [...animation.boneTracks, ...animation.movableBoneTracks]) track.physicsToggles.fill(1);
 }
 
+/** PMD "rotation influence" bones as MMD (and PMX Editor's conversion) play them; babylon-mmd 1.3.0 gives type 5
+ * (the eyes) its tail bone at the ratio in the IK field, and ignores type 9 (the arm twist helpers). Type 5
+ * follows the bone named in its IK field (両目) fully; type 9 follows its tail bone at IK field / 100. */
+function fixPmdAppendBones() {
+  const convert = PmdReader._ConvertBones;
+  if (typeof convert !== "function" || convert.choreocamFixed) return;
+  const Flag = PmxObject.Bone.Flag;
+  const fixed = function (bones, ...rest) {
+    const out = convert.call(this, bones, ...rest);
+    for (let i = 0; i < Math.min(bones.length, out.length); i++) {
+      const b = bones[i];
+      if (b.type === 5 && b.ikIndex >= 0 && b.ikIndex < bones.length) {
+        out[i].appendTransform = { parentIndex: b.ikIndex, ratio: 1 };
+      } else if (b.type === 9 && b.tailIndex > 0 && b.tailIndex < bones.length) {
+        out[i].flag |= Flag.HasAppendRotate;
+        out[i].flag &= ~Flag.UseBoneIndexAsTailPosition;
+        out[i].appendTransform = { parentIndex: b.tailIndex, ratio: b.ikIndex * 0.01 };
+      }
+    }
+    return out;
+  };
+  fixed.choreocamFixed = true;
+  PmdReader._ConvertBones = fixed;
+}
+
 async function main() {
   fixPmdKneeLimits();
+  fixPmdAppendBones();
   const manifest = await fetchManifest();
   document.title = manifest.title ? `${manifest.title} · choreocam` : "choreocam player";
   $("title").textContent = manifest.title || "";
