@@ -63,7 +63,8 @@ def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None
     # the page's fix of the PMD eye bones (type 5: follow 両目 fully; babylon-mmd gave them 目先): 0.08 without it
     assert max(worst["左目"], worst["右目"], worst["左目先"], worst["右目先"]) < 1e-3
     # the page's fix of babylon-mmd's PMD knee limits (degrees read as radians): without it, 1.07 units
-    assert max(worst[n] for n in worst if any(k in n for k in ("ひざ", "足首", "つま先"))) < 0.05
+    legs = [n for n in worst if any(k in n for k in ("ひざ", "足首", "つま先")) and "ＩＫ" not in n]
+    assert len(legs) == 6 and max(worst[n] for n in legs) < 0.05, {n: worst[n] for n in legs}
 
 
 def _hair_after_playing(page, seconds: float) -> tuple[int, np.ndarray]:
