@@ -55,8 +55,8 @@ def _flip(v) -> np.ndarray:  # babylon's left-handed frame → choreocam's right
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+    """The angle between two vectors, accurate near 0 (atan2 of the cross and dot products)."""
+    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b))))
 
 
 def _seek(page, frame: int) -> float:

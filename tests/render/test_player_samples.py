@@ -4,7 +4,6 @@ and Bullet physics moving the hair when on."""
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -15,6 +14,7 @@ from choreocam.formats.vmd import read_vmd
 from choreocam.pipelines.view import camera_cut_frames
 from tests.conftest import sample_file
 from tests.render.browser import browser_page, chromium_path, serving
+from tests.render.test_player_browser import _angle_deg
 
 FLIP = np.array([1.0, 1.0, -1.0])  # babylon's left-handed frame → choreocam's right-handed one
 #: Where babylon-mmd 1.3.0 and choreocam's playback still differ: PMD IK-tip helper bones (invisible, unweighted),
@@ -50,8 +50,7 @@ def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None
             assert page.evaluate("f => window.choreocamPlayer.seek(f)", f) == f
             c = page.evaluate("window.choreocamPlayer.camera()")
             worst_cam[0] = max(worst_cam[0], float(np.abs(np.array(c["position"]) * FLIP - cam["eye"][f]).max()))
-            fwd = np.array(c["forward"]) * FLIP
-            angle = math.degrees(math.acos(min(1.0, float(np.dot(fwd, cam["z_axis"][f])))))
+            angle = _angle_deg(np.array(c["forward"]) * FLIP, cam["z_axis"][f])
             worst_cam[1] = max(worst_cam[1], angle, abs(c["fov"] - float(cam["fov"][f])))
             got = np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
             err = np.abs(got - bake["positions"][f]).max(axis=1)
@@ -99,3 +98,23 @@ def test_physics_moves_the_hair_stays_bounded_and_switches_off(wavefile: dict) -
             assert moved < 1e-3, moved
         else:  # the twin tail swings on its own, still attached to the head
             assert moved > 0.2 and 0.5 * length < reach < 1.5 * length, (state, moved, reach, length)
+
+
+@pytest.mark.parametrize("piece", ["wavefile", "chocolate_disco", "classic_reze", "iris_out", "montagem_hikari"])
+def test_every_frame_of_real_cameras_matches_camera_sample(piece: str, tmp_path) -> None:
+    """Every frame, key frames and cuts included: the page's camera code with its Bezier solver replaced
+    (babylon-mmd's stopped early: 0.22 units off at a cut of classic_reze)."""
+    chromium_path()
+    camera = (sample_file("mmd", "wavefile", "wavefile_camera.vmd") if piece == "wavefile"
+              else sample_file("animators", piece, "camera.vmd"))
+    assert main(["camera", "sample", str(camera), "-o", str(tmp_path / "c.npz")]) == 0
+    ref = np.load(tmp_path / "c.npz")
+    n = len(ref["eye"])
+    with serving(None, camera=camera) as url, \
+            browser_page(url, width=160, height=120, query="?physics=0") as (page, _):
+        poses = page.evaluate("n => window.choreocamPlayer.cameraAt([...Array(n).keys()])", n)
+    eye = max(float(np.abs(np.array(p["position"]) * FLIP - ref["eye"][f]).max()) for f, p in enumerate(poses))
+    ang = max(_angle_deg(np.array(p["forward"]) * FLIP, ref["z_axis"][f]) for f, p in enumerate(poses))
+    up = max(_angle_deg(np.array(p["up"]) * FLIP, ref["y_axis"][f]) for f, p in enumerate(poses))
+    fov = max(abs(p["fov"] - float(ref["fov"][f])) for f, p in enumerate(poses))
+    assert eye < 1e-3 and ang < 0.05 and up < 0.05 and fov < 0.05, (n, eye, ang, up, fov)

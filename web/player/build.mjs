@@ -22,6 +22,16 @@ const result = await esbuild.build({
   metafile: true,
   logLevel: "warning",
   charset: "utf8",
+  plugins: [{
+    // babylon-mmd's Bezier solver stops early (src/bezier.js says why): ours instead, wherever it is imported
+    name: "precise-bezier",
+    setup(build) {
+      build.onLoad({ filter: /babylon-mmd[\\/]esm[\\/]Runtime[\\/]Animation[\\/]bezierInterpolate\.js$/ }, () => ({
+        contents: fs.readFileSync(path.join(here, "src/bezier.js"), "utf8"),
+        loader: "js",
+      }));
+    },
+  }],
 });
 
 const wasm = path.join(here, "node_modules/babylon-mmd/esm/Runtime/Optimized/wasm/spr/index_bg.wasm");

@@ -251,10 +251,11 @@ async function main() {
   // --- the camera's frustum and path, drawn in the orbit view; the path breaks at cuts (a key one frame
   // after the previous one, MMD's convention)
   const pathLines = [];
+  let probe = null; // a second camera on the same animation: samples the path (and cameraAt) without a render
   if (cameraTrack) {
     const keys = Array.from(cameraAnimation.cameraTrack.frameNumbers);
     const cutFrames = keys.filter((f, i) => i > 0 && f - keys[i - 1] === 1);
-    const probe = new MmdCamera("probe", new Vector3(0, 10, 0), scene, false);
+    probe = new MmdCamera("probe", new Vector3(0, 10, 0), scene, false);
     probe.setRuntimeAnimation(probe.createRuntimeAnimation(cameraAnimation));
     const end = mmdCamera.animationFrameTimeDuration;
     const step = Math.max(1, Math.ceil(end / 6000));
@@ -265,7 +266,6 @@ async function main() {
       line.push(Vector3.FromArray(cameraPose(probe).position));
     }
     if (line.length > 1) pathLines.push(line);
-    probe.dispose();
   }
   const path = pathLines.length > 0 ? CreateLineSystem("cameraPath", { lines: pathLines }, scene) : null;
   if (path) path.color = new Color3(0.95, 0.75, 0.2);
@@ -381,6 +381,7 @@ async function main() {
     setView: (v) => setView(v),
     view: () => view,
     camera: () => cameraPose(mmdCamera),
+    cameraAt: (frames) => (probe ? frames.map((f) => { probe.animate(f); return cameraPose(probe); }) : null),
     canvasSize: () => [engine.getRenderWidth(), engine.getRenderHeight()],
     boneNames: () => (model ? model.runtimeBones.map((b) => b.name) : []),
     bone: (name) => {
