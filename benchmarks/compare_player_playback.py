@@ -33,6 +33,8 @@ SAMPLES = ROOT.parent / "shared" / "samples"
 FLIP = np.array([1.0, 1.0, -1.0])
 #: bones where babylon-mmd and choreocam's playback differ for known reasons (see the sample test)
 KNOWN = ("ＩＫ先",)
+#: bones that IK solves (legs; hair and necktie chains, which MMD drives by physics): two CCD solvers differ here
+IK_CHAINS = ("ひざ", "足首", "つま先", "髪", "ﾈｸﾀｲ")
 
 
 def compare(camera: Path, motion: Path, model: Path | None, step: int, tmp: Path) -> dict:
@@ -64,7 +66,7 @@ def compare(camera: Path, motion: Path, model: Path | None, step: int, tmp: Path
             for name, e in zip(names, err, strict=True):
                 if any(k in name for k in KNOWN):
                     continue
-                if any(k in name for k in ("ひざ", "足首", "つま先")):
+                if any(k in name for k in IK_CHAINS):
                     legs = max(legs, float(e))
                 else:
                     body = max(body, float(e))
@@ -89,7 +91,7 @@ def main() -> None:
                                                                    else "dance.vmd"), None)
                   for d in sorted(a.iterdir()) if (d / "camera.vmd").is_file()]
     print("| files | frames compared | cuts | camera eye (units) | direction (°) | fov (°) | bones | body bones "
-          "(units) | legs, IK (units) |")
+          "(units) | IK chains: legs, hair, tie (units) |")
     print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for label, camera, motion, model in cases:

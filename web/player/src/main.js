@@ -23,7 +23,7 @@ import "babylon-mmd/esm/Loader/pmdLoader";
 import "babylon-mmd/esm/Loader/mmdOutlineRenderer";
 import "babylon-mmd/esm/Runtime/Animation/mmdRuntimeCameraAnimation";
 import "babylon-mmd/esm/Runtime/mmdRuntimeShared"; // the default material proxy (material morphs)
-import "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmRuntimeModelAnimation";
+import "babylon-mmd/esm/Runtime/Animation/mmdRuntimeModelAnimation";
 import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
 import { PmdReader } from "babylon-mmd/esm/Loader/Parser/pmdReader";
 import { PmxObject } from "babylon-mmd/esm/Loader/Parser/pmxObject";
@@ -32,7 +32,6 @@ import { MmdWasmRuntime } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmRuntime
 import { GetMmdWasmInstance } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmInstance";
 import { MmdWasmInstanceTypeSPR } from "babylon-mmd/esm/Runtime/Optimized/InstanceType/singlePhysicsRelease";
 import { MmdWasmPhysics } from "babylon-mmd/esm/Runtime/Optimized/Physics/mmdWasmPhysics";
-import { MmdWasmAnimation } from "babylon-mmd/esm/Runtime/Optimized/Animation/mmdWasmAnimation";
 import { StreamAudioPlayer } from "babylon-mmd/esm/Runtime/Audio/streamAudioPlayer";
 import { OffsetAudioPlayer } from "./offset_player.js";
 import { buildShotStrip, formatTime } from "./ui.js";
@@ -207,7 +206,7 @@ async function main() {
     model = runtime.createMmdModel(mesh, { buildPhysics: usePhysics });
   }
 
-  let wasmAnimation = null; // the dance in wasm memory, whose per-key physics toggles the runtime reads
+  let danceTracks = null; // the dance's bone tracks, whose per-key physics toggles set the bodies' states
   let fileToggles = null; // the toggles as the file has them, to restore when physics comes back on
   const vmdLoader = new VmdLoader(scene);
   vmdLoader.loggingEnabled = false;
@@ -219,9 +218,11 @@ async function main() {
       return [buffer, await vmdLoader.loadFromBufferAsync("dance", buffer)];
     });
     keepPhysicsOnForOldVmd(animation, bytes);
-    fileToggles = [...animation.boneTracks, ...animation.movableBoneTracks].map((t) => Uint8Array.from(t.physicsToggles));
-    wasmAnimation = new MmdWasmAnimation(animation, wasm, scene);
-    model.setRuntimeAnimation(model.createRuntimeAnimation(wasmAnimation));
+    danceTracks = [...animation.boneTracks, ...animation.movableBoneTracks];
+    fileToggles = danceTracks.map((t) => Uint8Array.from(t.physicsToggles));
+    // evaluated in JavaScript rather than in babylon-mmd's wasm, whose curve solver stops early as the JS one
+    // did: here the precise one (src/bezier.js) plays the keys; IK, append bones and physics stay in the wasm
+    model.setRuntimeAnimation(model.createRuntimeAnimation(animation));
   }
 
   let cameraTrack = false;
@@ -303,9 +304,8 @@ async function main() {
   // toggles go off too); on: the file's toggles again, bodies restarted from the current pose.
   const setPhysics = (on) => {
     if (!model || !usePhysics) return;
-    if (wasmAnimation !== null) {
-      const tracks = [...wasmAnimation.boneTracks, ...wasmAnimation.movableBoneTracks];
-      tracks.forEach((t, i) => (on ? t.physicsToggles.set(fileToggles[i]) : t.physicsToggles.fill(0)));
+    if (danceTracks !== null) {
+      danceTracks.forEach((t, i) => (on ? t.physicsToggles.set(fileToggles[i]) : t.physicsToggles.fill(0)));
     }
     model.rigidBodyStates.fill(on ? 1 : 0);
     if (on) model.initializePhysics();
