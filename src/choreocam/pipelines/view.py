@@ -107,11 +107,15 @@ class ViewerPlan:
             self.temp = None
 
 
-def _read_manifest(path: Path) -> dict[str, Any]:
+def _read_json(path: Path) -> Any:
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ConfigError(f"{path}: not readable as JSON ({err})") from None
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    doc = _read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != VIEWER_FORMAT:
         raise ConfigError(f"{path}: not a choreocam viewer manifest (expected \"format\": \"{VIEWER_FORMAT}\")")
     if doc.get("version") != VIEWER_VERSION:
@@ -165,10 +169,7 @@ def _classify_folder(folder: Path) -> dict[str, Path | None]:
 
 
 def _shots_in_frames(path: Path, fps_default: float = FPS) -> list[dict[str, Any]]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(f"{path}: not readable as JSON ({err})") from None
+    doc = _read_json(path)
     shots = doc.get("shots") if isinstance(doc, dict) else None
     if not isinstance(shots, list):
         raise ConfigError(f"{path}: expected a shots file with a 'shots' list")
@@ -188,10 +189,7 @@ def _shots_in_frames(path: Path, fps_default: float = FPS) -> list[dict[str, Any
 
 
 def _report_cuts(path: Path) -> list[int]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(f"{path}: not readable as JSON ({err})") from None
+    doc = _read_json(path)
     cuts = (doc.get("camera") or {}).get("cut_frames") if isinstance(doc, dict) else None
     return [int(c) for c in cuts if isinstance(c, int | float)] if isinstance(cuts, list) else []
 
