@@ -43,7 +43,8 @@ def film_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def page(film_out: Path):
-    with serving(film_out) as url, browser_page(url, width=W, height=H, query="?physics=0") as (pg, requests):
+    # with physics (Bullet's wasm loads; the mannequin has no rigid bodies, and the bone test switches it off)
+    with serving(film_out) as url, browser_page(url, width=W, height=H) as (pg, requests):
         pg.requests = requests  # type: ignore[attr-defined]
         pg.base_url = url  # type: ignore[attr-defined]
         yield pg
@@ -135,6 +136,7 @@ def test_screenshot_shows_the_dancer_where_the_chest_projects(page, film_out: Pa
 
 def test_song_follows_the_motion_after_seeks(page) -> None:
     assert page.evaluate("window.choreocamPlayer.musicOffsetSeconds()") == pytest.approx(OFFSET / 30)
+    assert page.evaluate("window.choreocamPlayer.hasPhysics")
     clock = "window.choreocamPlayer.clock()"
     page.evaluate("window.choreocamPlayer.play()")
     try:

@@ -63,7 +63,7 @@ def test_real_camera_and_bones_match_choreocams_playback(wavefile: dict) -> None
     assert max(worst["左目"], worst["右目"], worst["左目先"], worst["右目先"]) < 1e-3
     # the page's fix of babylon-mmd's PMD knee limits (degrees read as radians): without it, 1.07 units
     legs = [n for n in worst if any(k in n for k in ("ひざ", "足首", "つま先")) and "ＩＫ" not in n]
-    assert len(legs) == 6 and max(worst[n] for n in legs) < 0.05, {n: worst[n] for n in legs}
+    assert len(legs) == 6 and max(worst[n] for n in legs) < 0.02, {n: worst[n] for n in legs}
 
 
 def _hair_after_playing(page, seconds: float) -> tuple[int, np.ndarray]:
@@ -81,8 +81,9 @@ def test_physics_moves_the_hair_stays_bounded_and_switches_off(wavefile: dict) -
     tip, head = names.index("右髪６"), names.index("頭")
     length = float(np.linalg.norm(bake["positions"][0, tip] - bake["positions"][0, head]))
     with serving(None, **wavefile["files"], music_offset=160) as url, \
-            browser_page(url, width=320, height=260) as (page, _):
+            browser_page(url, width=320, height=260) as (page, requests):
         assert page.evaluate("window.choreocamPlayer.hasPhysics")
+        assert url + "player/index_bg.wasm" in requests  # Bullet, from the bundle
         page.evaluate("f => window.choreocamPlayer.seek(f)", 1400)
         runs = {}
         for state, seconds in (("on", 3.0), ("off", 1.5), ("on again", 3.0)):
@@ -118,3 +119,22 @@ def test_every_frame_of_real_cameras_matches_camera_sample(piece: str, tmp_path)
     up = max(_angle_deg(np.array(p["up"]) * FLIP, ref["y_axis"][f]) for f, p in enumerate(poses))
     fov = max(abs(p["fov"] - float(ref["fov"][f])) for f, p in enumerate(poses))
     assert eye < 1e-3 and ang < 0.05 and up < 0.05 and fov < 0.05, (n, eye, ang, up, fov)
+
+
+def test_legs_where_a_foot_target_is_out_of_reach_follow_choreocams_ik(tmp_path) -> None:
+    """chocolate_disco's left leg on the mannequin: babylon-mmd's wasm IK solver put the knee up to 0.68 units away
+    on these frames; its JavaScript runtime (the page's) agrees with choreocam's playback."""
+    chromium_path()
+    motion = sample_file("animators", "chocolate_disco", "miku.vmd")
+    assert main(["motion", "bake", "--motion", str(motion), "-o", str(tmp_path / "b.npz")]) == 0
+    bake = np.load(tmp_path / "b.npz")
+    names = [str(n) for n in bake["bone_names"]]
+    legs = [names.index(n) for n in ("左ひざ", "左足首", "右ひざ", "右足首")]
+    worst = 0.0
+    with serving(None, motion=motion) as url, \
+            browser_page(url, width=160, height=120, query="?physics=0") as (page, _):
+        for f in (1460, 1462, 1464, 3714, 3716, 3718):
+            page.evaluate("f => window.choreocamPlayer.seek(f)", f)
+            got = np.array(page.evaluate("window.choreocamPlayer.bonePositions()")) * FLIP
+            worst = max(worst, float(np.abs(got[legs] - bake["positions"][f, legs]).max()))
+    assert worst < 0.02, worst

@@ -28,10 +28,11 @@ import { VmdLoader } from "babylon-mmd/esm/Loader/vmdLoader";
 import { PmdReader } from "babylon-mmd/esm/Loader/Parser/pmdReader";
 import { PmxObject } from "babylon-mmd/esm/Loader/Parser/pmxObject";
 import { MmdCamera } from "babylon-mmd/esm/Runtime/mmdCamera";
-import { MmdWasmRuntime } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmRuntime";
+import { MmdRuntime } from "babylon-mmd/esm/Runtime/mmdRuntime";
 import { GetMmdWasmInstance } from "babylon-mmd/esm/Runtime/Optimized/mmdWasmInstance";
 import { MmdWasmInstanceTypeSPR } from "babylon-mmd/esm/Runtime/Optimized/InstanceType/singlePhysicsRelease";
-import { MmdWasmPhysics } from "babylon-mmd/esm/Runtime/Optimized/Physics/mmdWasmPhysics";
+import { MultiPhysicsRuntime } from "babylon-mmd/esm/Runtime/Optimized/Physics/Bind/Impl/multiPhysicsRuntime";
+import { MmdBulletPhysics } from "babylon-mmd/esm/Runtime/Optimized/Physics/mmdBulletPhysics";
 import { StreamAudioPlayer } from "babylon-mmd/esm/Runtime/Audio/streamAudioPlayer";
 import { OffsetAudioPlayer } from "./offset_player.js";
 import { buildShotStrip, formatTime } from "./ui.js";
@@ -174,8 +175,16 @@ async function main() {
 
   setStatus("loading the physics runtime…");
   const usePhysics = params.get("physics") !== "0";
-  const wasm = await GetMmdWasmInstance(new MmdWasmInstanceTypeSPR());
-  const runtime = new MmdWasmRuntime(wasm, scene, usePhysics ? new MmdWasmPhysics(scene) : null);
+  // babylon-mmd's JavaScript runtime: its IK solver is the one choreocam's playback agrees with (the wasm
+  // runtime's lands elsewhere when a target is out of reach). Bullet, from the wasm, does the physics.
+  let physics = null;
+  if (usePhysics) {
+    const bullet = new MultiPhysicsRuntime(await GetMmdWasmInstance(new MmdWasmInstanceTypeSPR()));
+    bullet.setGravity(new Vector3(0, -98, 0)); // MMD's gravity, in its units
+    bullet.register(scene);
+    physics = new MmdBulletPhysics(bullet);
+  }
+  const runtime = new MmdRuntime(scene, physics);
   runtime.loggingEnabled = false;
   let audio = null;
   // The song is the clock. babylon-mmd 1.3.0 follows it only to within 0.05 s (1.5 frames), and at under 20 fps
@@ -220,8 +229,7 @@ async function main() {
     keepPhysicsOnForOldVmd(animation, bytes);
     danceTracks = [...animation.boneTracks, ...animation.movableBoneTracks];
     fileToggles = danceTracks.map((t) => Uint8Array.from(t.physicsToggles));
-    // evaluated in JavaScript rather than in babylon-mmd's wasm, whose curve solver stops early as the JS one
-    // did: here the precise one (src/bezier.js) plays the keys; IK, append bones and physics stay in the wasm
+    // the keys' curves are solved by src/bezier.js (babylon-mmd's own solvers, JS and wasm, stop early)
     model.setRuntimeAnimation(model.createRuntimeAnimation(animation));
   }
 
